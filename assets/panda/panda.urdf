@@ -180,14 +180,25 @@
       <mass value="1.225946"/>
       <inertia ixx="0.035549" ixy="-0.002117" ixz="-0.004037" iyy="0.029474" iyz="0.000229" izz="0.008627"/>
     </inertial>
+    <!-- The forearm narrows and steps back towards the wrist, so that the hand clears it
+         at q6 = 0 (the hand then hangs alongside the forearm). -->
     <visual>
-      <origin xyz="0 0 -0.165" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.05" length="0.19"/></geometry>
+      <origin xyz="0 0 -0.215" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.09"/></geometry>
+      <material name="panda_white"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.015 0 -0.12" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.035" length="0.1"/></geometry>
       <material name="panda_white"/>
     </visual>
     <collision>
-      <origin xyz="0 0 -0.165" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.05" length="0.19"/></geometry>
+      <origin xyz="0 0 -0.215" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.09"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="-0.015 0 -0.12" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.035" length="0.1"/></geometry>
     </collision>
   </link>
 

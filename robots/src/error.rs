@@ -5,7 +5,7 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum UrdfError {
     /// The URDF file could not be read.
-    #[error("cannot read URDF file {path}: {source}")]
+    #[error("cannot read URDF file {path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -186,7 +186,9 @@ pub enum KinematicsError {
         position: f64,
     },
     /// A joint type that the kinematics does not handle lies on the chain.
-    #[error("joint `{joint}` of type {kind} on the chain to `{frame}` is not supported by the kinematics")]
+    #[error(
+        "joint `{joint}` of type {kind} on the chain to `{frame}` is not supported by the kinematics"
+    )]
     UnsupportedJoint {
         /// The joint.
         joint: String,

@@ -71,7 +71,10 @@ impl Default for IkSolver {
 }
 
 /// Position and rotation error of `current` towards `target`, in the root frame.
-pub fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (nalgebra::Vector3<f64>, nalgebra::Vector3<f64>) {
+pub fn pose_error(
+    current: &Isometry3<f64>,
+    target: &Isometry3<f64>,
+) -> (nalgebra::Vector3<f64>, nalgebra::Vector3<f64>) {
     let dp = target.translation.vector - current.translation.vector;
     let dr = (target.rotation * current.rotation.inverse()).scaled_axis();
     (dp, dr)
@@ -92,7 +95,11 @@ impl IkSolver {
             });
         }
         tree.check_chain_q(chain, seed_q)?;
-        let limits: Vec<_> = chain.movable.iter().map(|&j| tree.joints[j].limits).collect();
+        let limits: Vec<_> = chain
+            .movable
+            .iter()
+            .map(|&j| tree.joints[j].limits)
+            .collect();
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         let mut best: Option<(f64, f64, f64, usize)> = None;
         for attempt in 0..=self.restarts {
@@ -134,8 +141,8 @@ impl IkSolver {
                 for r in 3..6 {
                     jac.row_mut(r).scale_mut(w);
                 }
-                let jjt: Matrix6<f64> = &jac * jac.transpose()
-                    + Matrix6::identity() * (self.damping * self.damping);
+                let jjt: Matrix6<f64> =
+                    &jac * jac.transpose() + Matrix6::identity() * (self.damping * self.damping);
                 let Some(y) = jjt.lu().solve(&e) else { break };
                 let mut dq: DVector<f64> = jac.transpose() * y;
                 let largest = dq.amax();

@@ -15,6 +15,7 @@
 //! ```
 
 mod error;
+pub mod hold;
 mod ik;
 mod loader;
 mod package;

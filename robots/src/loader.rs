@@ -81,7 +81,11 @@ impl JointHandle {
     }
 
     fn coord_index(&self) -> usize {
-        if self.kind == JointKind::Prismatic { 0 } else { 3 }
+        if self.kind == JointKind::Prismatic {
+            0
+        } else {
+            3
+        }
     }
 
     /// Position and velocity of the joint.
@@ -172,7 +176,11 @@ impl UrdfModel {
     /// Mesh colliders become convex hulls (robust for any third-party mesh; the triangle
     /// mesh is kept as the visual). A mesh that exists but cannot be parsed is an error,
     /// not a silently missing collider.
-    pub fn insert(&self, world: &mut World, options: &InsertOptions) -> Result<RobotHandle, UrdfError> {
+    pub fn insert(
+        &self,
+        world: &mut World,
+        options: &InsertOptions,
+    ) -> Result<RobotHandle, UrdfError> {
         let loader_options = UrdfLoaderOptions {
             create_colliders_from_collision_shapes: true,
             create_colliders_from_visual_shapes: false,
@@ -224,7 +232,11 @@ impl UrdfModel {
         for (h, &src) in handles.links.into_iter().zip(&link_sources) {
             if let Some(link) = links.get_mut(src) {
                 link.body = Some(h.body);
-                link.colliders = h.colliders.into_iter().map(|c| (c.handle, c.visual)).collect();
+                link.colliders = h
+                    .colliders
+                    .into_iter()
+                    .map(|c| (c.handle, c.visual))
+                    .collect();
             }
         }
         let mut joints = Vec::new();

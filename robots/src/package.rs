@@ -81,9 +81,7 @@ fn find_in(dir: &Path, name: &str, depth: usize) -> Option<PathBuf> {
         .collect();
     // Deterministic order whatever the file system returns.
     entries.sort();
-    entries
-        .iter()
-        .find_map(|sub| find_in(sub, name, depth - 1))
+    entries.iter().find_map(|sub| find_in(sub, name, depth - 1))
 }
 
 /// How a mesh URI resolved.
@@ -136,7 +134,11 @@ mod tests {
         assert_eq!(path.find_package("other_pkg"), Some(ws.join("renamed_dir")));
         assert_eq!(path.find_package("absent"), None);
         assert_eq!(
-            resolve_uri("package://my_robot_description/meshes/a.stl", Path::new("/x"), &path),
+            resolve_uri(
+                "package://my_robot_description/meshes/a.stl",
+                Path::new("/x"),
+                &path
+            ),
             Resolved::Path(ws.join("my_robot_description/meshes/a.stl"))
         );
         assert_eq!(

@@ -183,7 +183,8 @@ impl Panda {
         for name in ARM_JOINTS.iter().chain(FINGER_JOINTS.iter()) {
             order.push(find(name)?);
         }
-        let mut values: Vec<(usize, f64)> = order[..7].iter().copied().zip(q0.iter().copied()).collect();
+        let mut values: Vec<(usize, f64)> =
+            order[..7].iter().copied().zip(q0.iter().copied()).collect();
         values.push((order[7], width / 2.0));
         values.push((order[8], width / 2.0));
         robot.set_positions(world.physics_mut(), &values);
@@ -292,7 +293,12 @@ impl Panda {
     }
 
     /// Moves the robot instantly to `q` (and `width`), zero velocity, and holds it there.
-    pub fn teleport(&mut self, physics: &mut PhysicsWorld, q: &[f64; 7], width: f64) -> Result<(), PandaError> {
+    pub fn teleport(
+        &mut self,
+        physics: &mut PhysicsWorld,
+        q: &[f64; 7],
+        width: f64,
+    ) -> Result<(), PandaError> {
         self.tree.check_chain_q(&self.tcp_chain, q)?;
         if !width.is_finite() {
             return Err(PandaError::BadWidth(width));

@@ -71,10 +71,10 @@ impl JointServo {
             .into_iter()
             .map(|(joint, gains)| {
                 let (q, v) = joint.state(physics);
-                if let Some((mb, id)) = physics.multibody_joints.get_mut(joint.handle) {
-                    if let Some(dof) = mb.link(id).map(|l| l.assembly_id()) {
-                        mb.armature_mut()[dof] = gains.armature as Real;
-                    }
+                if let Some((mb, id)) = physics.multibody_joints.get_mut(joint.handle)
+                    && let Some(dof) = mb.link(id).map(|l| l.assembly_id())
+                {
+                    mb.armature_mut()[dof] = gains.armature as Real;
                 }
                 ServoJoint {
                     joint,
@@ -140,7 +140,9 @@ impl JointServo {
 
     /// The reading of joint `i` after the last step.
     pub fn sample(&self, i: usize) -> TorqueSample {
-        self.joints.get(i).map_or_else(TorqueSample::default, |j| j.sample)
+        self.joints
+            .get(i)
+            .map_or_else(TorqueSample::default, |j| j.sample)
     }
 
     /// The gains of joint `i`.
@@ -180,29 +182,25 @@ impl Controller for JointServo {
         for j in &mut self.joints {
             let (q, _) = j.joint.state(physics);
             j.q_before = q;
-            let velocity = rate_limited_velocity(
-                j.target - j.setpoint,
-                j.setpoint_velocity,
-                &j.gains,
-                dt,
-            );
+            let velocity =
+                rate_limited_velocity(j.target - j.setpoint, j.setpoint_velocity, &j.gains, dt);
             j.setpoint += velocity * dt;
             j.setpoint_velocity = velocity;
             let axis = j.joint.axis();
-            if let Some((mb, id)) = physics.multibody_joints.get_mut(j.joint.handle) {
-                if let Some(link) = mb.link_mut(id) {
-                    link.joint
-                        .data
-                        .set_motor_model(axis, MotorModel::ForceBased)
-                        .set_motor(
-                            axis,
-                            j.setpoint as Real,
-                            j.setpoint_velocity as Real,
-                            j.gains.kp as Real,
-                            j.gains.kd as Real,
-                        )
-                        .set_motor_max_force(axis, j.gains.max_force as Real);
-                }
+            if let Some((mb, id)) = physics.multibody_joints.get_mut(j.joint.handle)
+                && let Some(link) = mb.link_mut(id)
+            {
+                link.joint
+                    .data
+                    .set_motor_model(axis, MotorModel::ForceBased)
+                    .set_motor(
+                        axis,
+                        j.setpoint as Real,
+                        j.setpoint_velocity as Real,
+                        j.gains.kp as Real,
+                        j.gains.kd as Real,
+                    )
+                    .set_motor_max_force(axis, j.gains.max_force as Real);
             }
         }
     }
@@ -211,8 +209,8 @@ impl Controller for JointServo {
         for j in &mut self.joints {
             let (q, v) = j.joint.state(physics);
             let g = &j.gains;
-            let tau = g.kp * (j.setpoint - j.q_before)
-                + (g.kd + dt * g.kp) * (j.setpoint_velocity - v);
+            let tau =
+                g.kp * (j.setpoint - j.q_before) + (g.kd + dt * g.kp) * (j.setpoint_velocity - v);
             j.sample = TorqueSample {
                 position: q,
                 velocity: v,

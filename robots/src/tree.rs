@@ -228,7 +228,9 @@ fn inertial(link: &urdf_rs::Link) -> Result<Option<LinkInertial>, TreeProblem> {
         return Ok(None);
     }
     let origin = pose(&i.origin);
-    let local = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
+    let local = Matrix3::new(
+        t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+    );
     let rot = origin.rotation.to_rotation_matrix();
     Ok(Some(LinkInertial {
         mass: m,
@@ -301,7 +303,14 @@ impl KinematicTree {
             for (field, v) in [("limit lower", lim.lower), ("limit upper", lim.upper)] {
                 check_value("joint", &j.name, field, v, true, "a finite number")?;
             }
-            check_value("joint", &j.name, "limit effort", lim.effort, lim.effort >= 0.0, "an effort >= 0")?;
+            check_value(
+                "joint",
+                &j.name,
+                "limit effort",
+                lim.effort,
+                lim.effort >= 0.0,
+                "an effort >= 0",
+            )?;
             check_value(
                 "joint",
                 &j.name,
@@ -349,8 +358,22 @@ impl KinematicTree {
                 .as_ref()
                 .map(|d| (d.damping, d.friction))
                 .unwrap_or((0.0, 0.0));
-            check_value("joint", &j.name, "dynamics damping", damping, damping >= 0.0, "a damping >= 0")?;
-            check_value("joint", &j.name, "dynamics friction", friction, friction >= 0.0, "a friction >= 0")?;
+            check_value(
+                "joint",
+                &j.name,
+                "dynamics damping",
+                damping,
+                damping >= 0.0,
+                "a damping >= 0",
+            )?;
+            check_value(
+                "joint",
+                &j.name,
+                "dynamics friction",
+                friction,
+                friction >= 0.0,
+                "a friction >= 0",
+            )?;
             joints.push(TreeJoint {
                 name: j.name.clone(),
                 kind,
@@ -368,7 +391,11 @@ impl KinematicTree {
             .collect();
         let root = match roots.as_slice() {
             [r] => *r,
-            [] => return Err(TreeProblem::NotATree("every link has a parent (a loop)".into())),
+            [] => {
+                return Err(TreeProblem::NotATree(
+                    "every link has a parent (a loop)".into(),
+                ));
+            }
             many => {
                 let names: Vec<_> = many.iter().map(|&i| links[i].name.as_str()).collect();
                 return Err(TreeProblem::NotATree(format!(
@@ -483,16 +510,12 @@ impl KinematicTree {
             d
         };
         let is_leaf = |i: usize| !self.joints.iter().any(|j| j.parent == i);
-        let pick = |candidates: Vec<usize>| {
-            candidates
-                .into_iter()
-                .rev()
-                .max_by_key(|&i| depth(i))
-        };
+        let pick = |candidates: Vec<usize>| candidates.into_iter().rev().max_by_key(|&i| depth(i));
         let tcp: Vec<usize> = (0..self.links.len())
             .filter(|&i| self.links[i].name.to_ascii_lowercase().contains("tcp"))
             .collect();
-        let tip = pick(tcp).or_else(|| pick((0..self.links.len()).filter(|&i| is_leaf(i)).collect()));
+        let tip =
+            pick(tcp).or_else(|| pick((0..self.links.len()).filter(|&i| is_leaf(i)).collect()));
         &self.links[tip.unwrap_or(self.root)].name
     }
 
@@ -538,7 +561,11 @@ impl KinematicTree {
     /// # Panics
     /// If `q.len() != chain.dof()`.
     pub fn chain_fk(&self, chain: &Chain, q: &[f64]) -> Isometry3<f64> {
-        assert_eq!(q.len(), chain.dof(), "chain_fk: wrong number of joint values");
+        assert_eq!(
+            q.len(),
+            chain.dof(),
+            "chain_fk: wrong number of joint values"
+        );
         let mut pose = Isometry3::identity();
         let mut qi = q.iter();
         for &j in &chain.joints {
@@ -556,7 +583,11 @@ impl KinematicTree {
     /// Geometric Jacobian of the chain's tip in the root frame, 6 × dof: rows 0–2 the linear
     /// velocity of the tip origin, rows 3–5 the angular velocity.
     pub fn chain_jacobian(&self, chain: &Chain, q: &[f64]) -> Matrix6xX<f64> {
-        assert_eq!(q.len(), chain.dof(), "chain_jacobian: wrong number of joint values");
+        assert_eq!(
+            q.len(),
+            chain.dof(),
+            "chain_jacobian: wrong number of joint values"
+        );
         let mut axes = Vec::with_capacity(chain.dof());
         let mut pose = Isometry3::identity();
         let mut qi = q.iter();
@@ -581,7 +612,8 @@ impl KinematicTree {
             if kind == JointKind::Prismatic {
                 jac.fixed_view_mut::<3, 1>(0, c).copy_from(&z);
             } else {
-                jac.fixed_view_mut::<3, 1>(0, c).copy_from(&z.cross(&(tip - p)));
+                jac.fixed_view_mut::<3, 1>(0, c)
+                    .copy_from(&z.cross(&(tip - p)));
                 jac.fixed_view_mut::<3, 1>(3, c).copy_from(&z);
             }
         }

@@ -152,7 +152,11 @@ fn resolve_meshes(
             .visual
             .iter_mut()
             .map(|v| ("visual", &mut v.geometry))
-            .chain(link.collision.iter_mut().map(|c| ("collision", &mut c.geometry)));
+            .chain(
+                link.collision
+                    .iter_mut()
+                    .map(|c| ("collision", &mut c.geometry)),
+            );
         for (role, geometry) in geometries {
             let urdf_rs::Geometry::Mesh { filename, .. } = geometry else {
                 continue;

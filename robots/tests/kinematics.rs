@@ -1,12 +1,17 @@
 //! Forward kinematics, Jacobian and IK of the Panda model.
 
+#![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
+
 use dpl_robots::{IkSolver, KinematicTree, panda};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn tree() -> KinematicTree {
-    panda::model().expect("embedded Panda URDF loads").tree().clone()
+    panda::model()
+        .expect("embedded Panda URDF loads")
+        .tree()
+        .clone()
 }
 
 fn rot_err(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
@@ -20,19 +25,36 @@ fn fk_matches_reference_configurations() {
     let chain = tree.chain_to(panda::TCP_FRAME).unwrap();
     let cases: [([f64; 7], [f64; 3]); 4] = [
         (panda::READY, [0.3069, 0.0, 0.4869]),
-        ([0.0, 0.0, 0.0, -0.0698, 0.0, 0.0, 0.0], [0.1001, 0.0, 0.8218]),
-        ([0.5, -0.3, 0.2, -2.0, 0.1, 1.8, -0.4], [0.3572, 0.3314, 0.4879]),
-        ([-1.0, 0.6, -0.5, -1.2, 1.0, 2.5, 1.5], [0.2151, -0.8161, 0.4917]),
+        (
+            [0.0, 0.0, 0.0, -0.0698, 0.0, 0.0, 0.0],
+            [0.1001, 0.0, 0.8218],
+        ),
+        (
+            [0.5, -0.3, 0.2, -2.0, 0.1, 1.8, -0.4],
+            [0.3572, 0.3314, 0.4879],
+        ),
+        (
+            [-1.0, 0.6, -0.5, -1.2, 1.0, 2.5, 1.5],
+            [0.2151, -0.8161, 0.4917],
+        ),
     ];
     for (q, xyz) in cases {
         let pose = tree.chain_fk(&chain, &q);
         let err = (pose.translation.vector - Vector3::from(xyz)).norm();
-        assert!(err <= 1e-3, "q = {q:?}: TCP {:?} vs {xyz:?} ({err} m)", pose.translation.vector);
+        assert!(
+            err <= 1e-3,
+            "q = {q:?}: TCP {:?} vs {xyz:?} ({err} m)",
+            pose.translation.vector
+        );
     }
     // At the ready pose the tool points straight down: rotation diag(1, -1, -1).
     let ready = tree.chain_fk(&chain, &panda::READY);
     let down = UnitQuaternion::from_matrix(&Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0)));
-    assert!(rot_err(&ready.rotation, &down) <= 0.01, "{:?}", ready.rotation.to_rotation_matrix());
+    assert!(
+        rot_err(&ready.rotation, &down) <= 0.01,
+        "{:?}",
+        ready.rotation.to_rotation_matrix()
+    );
     // The hand frame sits 0.1034 m above the TCP.
     let hand = tree.chain_fk(&tree.chain_to(panda::HAND_FRAME).unwrap(), &panda::READY);
     assert!((hand.translation.vector - Vector3::new(0.3069, 0.0, 0.5903)).norm() <= 1e-3);
@@ -66,7 +88,10 @@ fn fk_matches_hand_multiplied_transforms() {
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for _ in 0..100 {
-        let q: Vec<f64> = limits.iter().map(|&(lo, hi)| rng.random_range(lo..hi)).collect();
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|&(lo, hi)| rng.random_range(lo..hi))
+            .collect();
         let mut t = Isometry3::identity();
         for (i, (xyz, roll)) in table.iter().enumerate() {
             t = t
@@ -112,7 +137,11 @@ fn jacobian_matches_finite_differences() {
 fn ik_round_trip_random_poses() {
     let tree = tree();
     let chain = tree.chain_to(panda::TCP_FRAME).unwrap();
-    let limits: Vec<_> = chain.movable.iter().map(|&j| tree.joints[j].limits).collect();
+    let limits: Vec<_> = chain
+        .movable
+        .iter()
+        .map(|&j| tree.joints[j].limits)
+        .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let solver = IkSolver::default();
     let mut total_restarts = 0;
@@ -129,7 +158,8 @@ fn ik_round_trip_random_poses() {
         let dp = (reached.translation.vector - target.translation.vector).norm();
         let dr = rot_err(&reached.rotation, &target.rotation);
         assert!(dp <= 1e-3 && dr <= 0.01, "pose {n}: {dp} m, {dr} rad");
-        tree.check_chain_q(&chain, &sol.q).expect("solution within limits");
+        tree.check_chain_q(&chain, &sol.q)
+            .expect("solution within limits");
         total_restarts += sol.restarts;
     }
     eprintln!("IK: 100 poses solved with {total_restarts} restarts in total");
@@ -145,7 +175,9 @@ fn ik_unreachable_pose_is_an_error() {
         restarts: 2,
         ..IkSolver::default()
     };
-    let err = solver.solve(&tree, &chain, &target, &panda::READY).unwrap_err();
+    let err = solver
+        .solve(&tree, &chain, &target, &panda::READY)
+        .unwrap_err();
     assert!(err.to_string().contains("did not converge"), "{err}");
 }
 

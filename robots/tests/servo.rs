@@ -1,6 +1,8 @@
 //! The Panda in Rapier: holding a pose under gravity, torque sensing, trajectory tracking,
 //! determinism.
 
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)] // Tests unwrap: a failure is the assertion.
+
 use dpl_robots::panda::{self, Panda, PandaConfig};
 use dpl_sim::{World, WorldBuilder};
 use nalgebra::Vector3;
@@ -32,12 +34,20 @@ fn spawn_applies_the_start_configuration() {
     let (world, panda) = spawn(&panda::READY);
     let m = panda.measured();
     for i in 0..7 {
-        assert!((m[i] - panda::READY[i]).abs() < 1e-5, "joint {}: {}", i + 1, m[i]);
+        assert!(
+            (m[i] - panda::READY[i]).abs() < 1e-5,
+            "joint {}: {}",
+            i + 1,
+            m[i]
+        );
     }
     assert!((m[7] - 0.04).abs() < 1e-6);
     let hand = panda.robot().link(panda::HAND_FRAME).unwrap().body.unwrap();
     let p = world.physics().bodies[hand].translation();
-    assert!((p.x - 0.3069).abs() < 1e-3 && p.y.abs() < 1e-3 && (p.z - 0.5903).abs() < 1e-3, "{p:?}");
+    assert!(
+        (p.x - 0.3069).abs() < 1e-3 && p.y.abs() < 1e-3 && (p.z - 0.5903).abs() < 1e-3,
+        "{p:?}"
+    );
 }
 
 /// Hold the ready pose for 5 s: drift <= 0.01 rad on every joint, and the sensed torques
@@ -63,10 +73,23 @@ fn holds_ready_pose_and_senses_gravity_torques() {
     eprintln!("drift {max_drift:?}\nsensed   {sensed:?}\nexpected {expected:?}");
     for i in [1usize, 3] {
         let rel = (sensed[i] - expected[i]).abs() / expected[i].abs();
-        assert!(rel <= 0.05, "joint {}: sensed {} vs gravity {} ({:.1} %)", i + 1, sensed[i], expected[i], rel * 100.0);
+        assert!(
+            rel <= 0.05,
+            "joint {}: sensed {} vs gravity {} ({:.1} %)",
+            i + 1,
+            sensed[i],
+            expected[i],
+            rel * 100.0
+        );
     }
     for i in 0..7 {
-        assert!((sensed[i] - expected[i]).abs() < 0.5, "joint {}: {} vs {}", i + 1, sensed[i], expected[i]);
+        assert!(
+            (sensed[i] - expected[i]).abs() < 0.5,
+            "joint {}: {} vs {}",
+            i + 1,
+            sensed[i],
+            expected[i]
+        );
     }
 }
 
@@ -83,7 +106,8 @@ fn tracks_minimum_jerk_trajectory() {
     for k in 1..=steps + 250 {
         let t = (k as f64 * world.dt() / duration).min(1.0);
         let s = 10.0 * t.powi(3) - 15.0 * t.powi(4) + 6.0 * t.powi(5);
-        let q: [f64; 7] = std::array::from_fn(|i| panda::READY[i] + s * (goal[i] - panda::READY[i]));
+        let q: [f64; 7] =
+            std::array::from_fn(|i| panda::READY[i] + s * (goal[i] - panda::READY[i]));
         panda.command_joints(&q).unwrap();
         world.step_with(&mut panda);
         let m = panda.measured();
@@ -100,7 +124,13 @@ fn tracks_minimum_jerk_trajectory() {
     assert!(max_err < 0.03, "max tracking error {max_err} rad");
     let m = panda.measured();
     for i in 0..7 {
-        assert!((m[i] - goal[i]).abs() < 0.01, "final joint {}: {} vs {}", i + 1, m[i], goal[i]);
+        assert!(
+            (m[i] - goal[i]).abs() < 0.01,
+            "final joint {}: {} vs {}",
+            i + 1,
+            m[i],
+            goal[i]
+        );
     }
 }
 
@@ -117,7 +147,10 @@ fn velocity_limit_is_honoured() {
         max_v = max_v.max(panda.velocities()[0].abs());
     }
     assert!(max_v <= 2.175 * 1.05, "joint 1 reached {max_v} rad/s");
-    assert!(max_v > 1.5, "joint 1 should move near its limit, got {max_v}");
+    assert!(
+        max_v > 1.5,
+        "joint 1 should move near its limit, got {max_v}"
+    );
 }
 
 /// The same scene stepped 2,000 times twice gives bit-identical joint states.

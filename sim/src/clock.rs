@@ -64,7 +64,12 @@ fn steps_per(what: &'static str, hz: f64, dt: f64) -> Result<u64, SimError> {
     let ratio = 1.0 / (hz * dt);
     let rounded = ratio.round();
     if rounded < 1.0 || (ratio - rounded).abs() > 1e-6 * ratio.max(1.0) {
-        return Err(SimError::NotAMultiple { what, hz, dt, ratio });
+        return Err(SimError::NotAMultiple {
+            what,
+            hz,
+            dt,
+            ratio,
+        });
     }
     Ok(rounded as u64)
 }
@@ -80,7 +85,7 @@ impl Clock {
         }
         let steps_per_sensor = steps_per("sensor", config.sensor_hz, config.dt)?;
         let steps_per_control = steps_per("control", config.control_hz, config.dt)?;
-        if steps_per_control % steps_per_sensor != 0 {
+        if !steps_per_control.is_multiple_of(steps_per_sensor) {
             return Err(SimError::ControlNotOnSensorGrid {
                 sensor_steps: steps_per_sensor,
                 control_steps: steps_per_control,
@@ -134,8 +139,8 @@ impl Clock {
         self.step += 1;
         Tick {
             step: self.step,
-            sensor: self.step % self.steps_per_sensor == 0,
-            control: self.step % self.steps_per_control == 0,
+            sensor: self.step.is_multiple_of(self.steps_per_sensor),
+            control: self.step.is_multiple_of(self.steps_per_control),
         }
     }
 }

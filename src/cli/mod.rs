@@ -1,0 +1,37 @@
+//! Argument parsing and dispatch.
+
+mod bench;
+mod robot;
+
+use clap::{Parser, Subcommand};
+
+/// Deep predictive learning testbed: a Franka Panda in Rapier, off-screen rendering,
+/// scripted demonstrations and DPL models.
+#[derive(Debug, Parser)]
+#[command(name = "dpl", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Inspect a robot: links, joints, forward kinematics, gravity torques.
+    Robot {
+        #[command(subcommand)]
+        command: robot::RobotCommand,
+    },
+    /// Benchmarks (speed figures; tests never time anything).
+    Bench {
+        #[command(subcommand)]
+        command: bench::BenchCommand,
+    },
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Robot { command } => robot::run(command),
+        Command::Bench { command } => bench::run(command),
+    }
+}
