@@ -2,6 +2,7 @@
 
 mod cli;
 
+
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {

@@ -23,6 +23,7 @@ pub mod panda;
 mod servo;
 mod tree;
 mod urdf;
+mod visuals;
 
 pub use error::{KinematicsError, UrdfError};
 pub use ik::{IkSolution, IkSolver};

@@ -271,11 +271,13 @@ impl UrdfModel {
                 }
             }
         }
-        Ok(RobotHandle {
+        let robot = RobotHandle {
             name: tree.name.clone(),
             links,
             joints,
-        })
+        };
+        crate::visuals::attach_visuals(self, &robot, world)?;
+        Ok(robot)
     }
 
     /// Every collision geometry must have produced at least one collider.

@@ -182,7 +182,7 @@ pub(crate) enum TreeProblem {
     },
 }
 
-fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
+pub(crate) fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = p.xyz.0;
     let [r, pch, yaw] = p.rpy.0;
     Isometry3::from_parts(

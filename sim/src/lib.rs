@@ -19,10 +19,13 @@
 
 mod clock;
 mod error;
+pub mod render;
 pub mod scene;
+pub mod visual;
 mod world;
 
 pub use clock::{Clock, ClockConfig, Tick};
 pub use error::SimError;
 pub use rapier3d;
+pub use visual::{Attachment, Material, Pattern, Visuals};
 pub use world::{Controller, PhysicsSettings, World, WorldBuilder};

@@ -1,4 +1,4 @@
-use crate::{Clock, ClockConfig, SimError, Tick};
+use crate::{Clock, ClockConfig, SimError, Tick, Visuals};
 use rapier3d::prelude::*;
 
 /// Rapier settings of the testbed.
@@ -150,6 +150,7 @@ impl WorldBuilder {
             clock,
             settings: self.physics,
             seed: self.seed,
+            visuals: Visuals::default(),
         })
     }
 }
@@ -163,6 +164,7 @@ pub struct World {
     clock: Clock,
     settings: PhysicsSettings,
     seed: u64,
+    visuals: Visuals,
 }
 
 impl std::fmt::Debug for World {
@@ -186,6 +188,16 @@ impl World {
     /// Mutable access to the Rapier world, to insert bodies, colliders and joints.
     pub fn physics_mut(&mut self) -> &mut PhysicsWorld {
         &mut self.physics
+    }
+
+    /// How colliders are drawn.
+    pub fn visuals(&self) -> &Visuals {
+        &self.visuals
+    }
+
+    /// Mutable access to the visual registry.
+    pub fn visuals_mut(&mut self) -> &mut Visuals {
+        &mut self.visuals
     }
 
     /// The clock.

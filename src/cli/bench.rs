@@ -4,6 +4,8 @@ use clap::Subcommand;
 use dpl_robots::panda::{self, Panda, PandaConfig};
 use dpl_sim::WorldBuilder;
 use dpl_sim::scene::{BoxBuilder, TableBuilder};
+use dpl_sim::render::{Renderer, RendererConfig};
+use dpl_testbed::scene::CameraKind;
 use std::time::Instant;
 
 #[derive(Debug, Subcommand)]
@@ -21,11 +23,75 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Frames per second of the off-screen renderer: the Panda, the table and a cube,
+    /// task camera, readback included (the arm moves between frames; only rendering is
+    /// timed).
+    Render {
+        /// Image side in pixels.
+        #[arg(long, default_value_t = 64)]
+        size: u32,
+        /// Frames to time.
+        #[arg(long, default_value_t = 2000)]
+        frames: usize,
+        /// Print JSON: {"fps", "size", "backend", "adapter"}.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn bench_render(size: u32, frames: usize, json: bool) -> anyhow::Result<()> {
+    anyhow::ensure!(frames > 0, "--frames must be > 0");
+    let (mut world, mut robot) = dpl_testbed::scene::panda_on_table(&panda::READY)?;
+    let (_, cube) = BoxBuilder::cube(0.05, 0.1)
+        .position([0.45, 0.0, 0.025])
+        .build(&mut world);
+    world
+        .visuals_mut()
+        .set_material(cube, dpl_sim::Material::solid(0.8, 0.05, 0.05));
+    let camera = CameraKind::Task.camera(size);
+    camera.validate()?;
+    let mut renderer = Renderer::new(RendererConfig::default())?;
+    for _ in 0..20 {
+        renderer.render(&world, &camera)?;
+    }
+    let mut busy = std::time::Duration::ZERO;
+    for k in 0..frames {
+        let mut q = panda::READY;
+        q[0] = 0.3 * (k as f64 * 0.02).sin();
+        robot.command_joints(&q)?;
+        for _ in 0..world.clock().steps_per_sensor() {
+            world.step_with(&mut robot);
+        }
+        let start = Instant::now();
+        let frame = renderer.render(&world, &camera)?;
+        busy += start.elapsed();
+        std::hint::black_box(frame);
+    }
+    let fps = frames as f64 / busy.as_secs_f64();
+    let adapter = renderer.adapter();
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "fps": fps, "size": size, "backend": adapter.backend, "adapter": adapter.name,
+                "frames": frames
+            })
+        );
+    } else {
+        println!(
+            "render: {fps:.0} frames/s at {size}x{size} ({} on {}, MSAA {}x, shadows, readback included)",
+            adapter.name,
+            adapter.backend,
+            renderer.config().msaa
+        );
+    }
+    Ok(())
 }
 
 /// Runs a `dpl bench` command.
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
+        BenchCommand::Render { size, frames, json } => bench_render(size, frames, json)?,
         BenchCommand::Physics { dt, steps, json } => {
             anyhow::ensure!(steps > 0, "--steps must be > 0");
             let mut world = WorldBuilder::new().dt(dt).build()?;

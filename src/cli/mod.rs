@@ -1,6 +1,7 @@
 //! Argument parsing and dispatch.
 
 mod bench;
+mod render;
 mod robot;
 
 use clap::{Parser, Subcommand};
@@ -21,6 +22,8 @@ enum Command {
         #[command(subcommand)]
         command: robot::RobotCommand,
     },
+    /// Render one camera frame of the Panda on its table to a PNG.
+    Render(render::RenderArgs),
     /// Benchmarks (speed figures; tests never time anything).
     Bench {
         #[command(subcommand)]
@@ -32,6 +35,7 @@ enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Robot { command } => robot::run(command),
+        Command::Render(args) => render::run(args),
         Command::Bench { command } => bench::run(command),
     }
 }

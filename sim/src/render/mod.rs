@@ -1,0 +1,743 @@
+//! Off-screen rendering of a [`World`] with wgpu: render to texture, copy to a buffer,
+//! read back. No window and no display server; on a machine without a GPU it runs on
+//! Mesa's software rasterizers (Vulkan lavapipe or GL llvmpipe through EGL surfaceless).
+//!
+//! One [`Renderer`] is reused for a whole episode: pipelines, meshes, targets and the
+//! readback buffer are created once (targets again only when the image size changes).
+
+mod camera;
+mod mesh;
+mod output;
+
+pub use camera::{Camera, MAX_SIZE};
+pub use output::{Frame, save_gif, save_png};
+
+use crate::World;
+use crate::visual::{Material, Pattern};
+use bytemuck::{Pod, Zeroable};
+use rapier3d::glamx::glam::camera::rh::{proj::directx::orthographic, view::look_at_mat4};
+use rapier3d::glamx::{Mat4, Vec3};
+use rapier3d::prelude::{Pose, SharedShape};
+use std::collections::HashMap;
+use thiserror::Error;
+
+/// Errors of rendering.
+#[derive(Debug, Error)]
+pub enum RenderError {
+    /// No graphics adapter was found.
+    #[error(
+        "no graphics adapter found for backends {backends} (WGPU_BACKEND={env}). On a machine \
+         without a GPU install Mesa's software drivers: `apt-get install mesa-vulkan-drivers` \
+         (Vulkan, lavapipe) or `apt-get install libegl-mesa0 libgl1-mesa-dri` (GL, llvmpipe)"
+    )]
+    NoAdapter {
+        /// Backends searched.
+        backends: String,
+        /// The value of WGPU_BACKEND.
+        env: String,
+    },
+    /// The adapter refused to create a device.
+    #[error("the graphics adapter `{adapter}` could not create a device: {message}")]
+    Device {
+        /// Adapter name.
+        adapter: String,
+        /// wgpu's message.
+        message: String,
+    },
+    /// An image size out of range.
+    #[error("image {what} {value} is invalid: it must be between 1 and {max} pixels")]
+    BadSize {
+        /// `width` or `height`.
+        what: &'static str,
+        /// The value.
+        value: u32,
+        /// The limit.
+        max: u32,
+    },
+    /// A camera that defines no view.
+    #[error("invalid camera: {0}")]
+    BadCamera(String),
+    /// Reading the frame back failed.
+    #[error("reading the frame back from the GPU failed: {0}")]
+    Readback(String),
+    /// Writing an image file failed.
+    #[error("cannot write image {path}: {message}")]
+    Write {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        message: String,
+    },
+}
+
+/// Renderer settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RendererConfig {
+    /// Multisample count (1 or 4).
+    pub msaa: u32,
+    /// Side of the square shadow map (texels).
+    pub shadow_map_size: u32,
+    /// Direction the light travels (need not be normalised).
+    pub light_dir: [f32; 3],
+    /// Ambient fraction of the light, 0 … 1.
+    pub ambient: f32,
+    /// Background colour (linear RGB).
+    pub background: [f64; 3],
+    /// Centre of the region the shadow map covers (m).
+    pub shadow_center: [f32; 3],
+    /// Half extent of the region the shadow map covers (m).
+    pub shadow_extent: f32,
+}
+
+impl Default for RendererConfig {
+    fn default() -> Self {
+        Self {
+            msaa: 4,
+            shadow_map_size: 256,
+            light_dir: [0.25, 0.55, -0.8],
+            ambient: 0.35,
+            background: [0.78, 0.82, 0.88],
+            shadow_center: [0.35, 0.0, 0.2],
+            shadow_extent: 0.9,
+        }
+    }
+}
+
+/// Which adapter a renderer runs on.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AdapterSummary {
+    /// Adapter name (e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`).
+    pub name: String,
+    /// Backend (`vulkan`, `gl`, …).
+    pub backend: String,
+    /// Device type (`Cpu`, `DiscreteGpu`, …).
+    pub device_type: String,
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct Globals {
+    view_proj: [[f32; 4]; 4],
+    light_view_proj: [[f32; 4]; 4],
+    light_dir: [f32; 4],
+    shadow: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct Instance {
+    model: [[f32; 4]; 4],
+    color: [f32; 4],
+    pattern: [f32; 4],
+}
+
+struct GpuMesh {
+    /// Keeps the shape alive so its address (the cache key) is never reused.
+    _shape: SharedShape,
+    vertices: wgpu::Buffer,
+    count: u32,
+}
+
+struct Targets {
+    width: u32,
+    height: u32,
+    color: wgpu::TextureView,
+    resolve: Option<wgpu::TextureView>,
+    resolve_texture: wgpu::Texture,
+    depth: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+}
+
+/// An off-screen renderer.
+pub struct Renderer {
+    config: RendererConfig,
+    adapter: AdapterSummary,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    scene_pipeline: wgpu::RenderPipeline,
+    shadow_pipeline: wgpu::RenderPipeline,
+    globals: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    shadow_bind_group: wgpu::BindGroup,
+    shadow_view: wgpu::TextureView,
+    instances: wgpu::Buffer,
+    instance_capacity: usize,
+    meshes: HashMap<usize, GpuMesh>,
+    targets: Option<Targets>,
+    scratch: Vec<Instance>,
+    draws: Vec<(usize, u32)>,
+}
+
+impl std::fmt::Debug for Renderer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Renderer")
+            .field("adapter", &self.adapter)
+            .field("config", &self.config)
+            .field("meshes", &self.meshes.len())
+            .finish()
+    }
+}
+
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
+    let ty = match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    };
+    let backend = match info.backend {
+        wgpu::Backend::Vulkan => 0,
+        wgpu::Backend::Metal | wgpu::Backend::Dx12 => 1,
+        _ => 2,
+    };
+    (ty, backend)
+}
+
+impl Renderer {
+    /// Picks an adapter (a real GPU first, then software; `WGPU_BACKEND` restricts the
+    /// backends) and builds the pipelines.
+    pub fn new(config: RendererConfig) -> Result<Self, RenderError> {
+        let descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        let backends = descriptor.backends;
+        let instance = wgpu::Instance::new(descriptor);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        adapters.sort_by_key(|a| rank(&a.get_info()));
+        let Some(adapter) = adapters.into_iter().next() else {
+            return Err(RenderError::NoAdapter {
+                backends: format!("{backends:?}"),
+                env: std::env::var("WGPU_BACKEND").unwrap_or_else(|_| "(unset)".into()),
+            });
+        };
+        let info = adapter.get_info();
+        let summary = AdapterSummary {
+            name: info.name.clone(),
+            backend: info.backend.to_str().to_string(),
+            device_type: format!("{:?}", info.device_type),
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("dpl-sim renderer"),
+            required_features: wgpu::Features::empty(),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::Device {
+            adapter: summary.name.clone(),
+            message: e.to_string(),
+        })?;
+        let msaa = if config.msaa >= 4 { 4 } else { 1 };
+        let config = RendererConfig { msaa, ..config };
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene shader"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("globals"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scene"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+        let instance_attrs = wgpu::vertex_attr_array![
+            2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4,
+            6 => Float32x4, 7 => Float32x4
+        ];
+        let buffers = [
+            Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<mesh::Vertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &vertex_attrs,
+            }),
+            Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<Instance>() as u64,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &instance_attrs,
+            }),
+        ];
+        let primitive = wgpu::PrimitiveState {
+            cull_mode: None,
+            ..Default::default()
+        };
+        let scene_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scene"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &buffers,
+            },
+            primitive,
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: msaa,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(COLOR_FORMAT.into())],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        // The shadow pass renders into the shadow map, so it must not bind it: its own
+        // layout holds the globals only.
+        let shadow_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shadow globals"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let shadow_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("shadow"),
+            bind_group_layouts: &[Some(&shadow_layout)],
+            immediate_size: 0,
+        });
+        let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow"),
+            layout: Some(&shadow_pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_shadow"),
+                compilation_options: Default::default(),
+                buffers: &buffers,
+            },
+            primitive,
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: wgpu::DepthBiasState {
+                    constant: 2,
+                    slope_scale: 2.0,
+                    clamp: 0.0,
+                },
+            }),
+            multisample: Default::default(),
+            fragment: None,
+            multiview_mask: None,
+            cache: None,
+        });
+        let globals = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("globals"),
+            size: std::mem::size_of::<Globals>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let shadow_texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow map"),
+            size: wgpu::Extent3d {
+                width: config.shadow_map_size,
+                height: config.shadow_map_size,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let shadow_view = shadow_texture.create_view(&Default::default());
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow sampler"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("globals"),
+            layout: &layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: globals.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&shadow_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(&sampler),
+                },
+            ],
+        });
+        let shadow_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("shadow globals"),
+            layout: &shadow_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: globals.as_entire_binding(),
+            }],
+        });
+        let instance_capacity = 64;
+        let instances = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("instances"),
+            size: (instance_capacity * std::mem::size_of::<Instance>()) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        Ok(Self {
+            config,
+            adapter: summary,
+            device,
+            queue,
+            scene_pipeline,
+            shadow_pipeline,
+            globals,
+            bind_group,
+            shadow_bind_group,
+            shadow_view,
+            instances,
+            instance_capacity,
+            meshes: HashMap::new(),
+            targets: None,
+            scratch: Vec::new(),
+            draws: Vec::new(),
+        })
+    }
+
+    /// The adapter in use.
+    pub fn adapter(&self) -> &AdapterSummary {
+        &self.adapter
+    }
+
+    /// The settings in use.
+    pub fn config(&self) -> &RendererConfig {
+        &self.config
+    }
+
+    fn ensure_targets(&mut self, width: u32, height: u32) {
+        if self
+            .targets
+            .as_ref()
+            .is_some_and(|t| t.width == width && t.height == height)
+        {
+            return;
+        }
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let texture = |label, samples, format, usage| {
+            self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let msaa = self.config.msaa;
+        let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        let resolve_texture = texture("resolved colour", 1, COLOR_FORMAT, attach | wgpu::TextureUsages::COPY_SRC);
+        let (color, resolve) = if msaa > 1 {
+            let c = texture("msaa colour", msaa, COLOR_FORMAT, attach);
+            (
+                c.create_view(&Default::default()),
+                Some(resolve_texture.create_view(&Default::default())),
+            )
+        } else {
+            (resolve_texture.create_view(&Default::default()), None)
+        };
+        let depth = texture("depth", msaa, DEPTH_FORMAT, attach).create_view(&Default::default());
+        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: u64::from(padded_row) * u64::from(height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.targets = Some(Targets {
+            width,
+            height,
+            color,
+            resolve,
+            resolve_texture,
+            depth,
+            readback,
+            padded_row,
+        });
+    }
+
+    /// The GPU mesh of a shape, built on first use and kept for the renderer's lifetime.
+    fn mesh_for(&mut self, shape: &SharedShape) -> Option<usize> {
+        let key = std::sync::Arc::as_ptr(&shape.0) as *const () as usize;
+        if self.meshes.contains_key(&key) {
+            return Some(key);
+        }
+        let (v, i) = mesh::triangles(shape.as_ref())?;
+        let vertices = mesh::flat_vertices(&v, &i, &Pose::IDENTITY);
+        if vertices.is_empty() {
+            return None;
+        }
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("mesh"),
+            size: std::mem::size_of_val(vertices.as_slice()) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&vertices));
+        self.meshes.insert(
+            key,
+            GpuMesh {
+                _shape: shape.clone(),
+                vertices: buffer,
+                count: vertices.len() as u32,
+            },
+        );
+        Some(key)
+    }
+
+    fn push_instance(&mut self, shape: &SharedShape, pose: &Pose, material: Material) {
+        let Some(mesh) = self.mesh_for(shape) else {
+            return;
+        };
+        let model = Mat4::from_rotation_translation(pose.rotation, pose.translation);
+        let pattern = match material.pattern {
+            Pattern::Solid => [0.0, 0.0, 0.0, 0.0],
+            Pattern::Checker { cell, contrast } => [1.0, cell, contrast, 0.0],
+            Pattern::Stripes { period, contrast } => [2.0, period / 2.0, contrast, 0.0],
+        };
+        let c = material.color;
+        self.scratch.push(Instance {
+            model: model.to_cols_array_2d(),
+            color: [c[0], c[1], c[2], 1.0],
+            pattern,
+        });
+        self.draws.push((mesh, self.scratch.len() as u32 - 1));
+    }
+
+    fn light_view_proj(&self) -> (Mat4, Vec3) {
+        let c = self.config;
+        let dir = Vec3::from(c.light_dir).normalize_or(Vec3::NEG_Z);
+        let center = Vec3::from(c.shadow_center);
+        let eye = center - dir * 3.0;
+        let up = if dir.cross(Vec3::Z).length() < 1e-3 { Vec3::Y } else { Vec3::Z };
+        let view = look_at_mat4(eye, center, up);
+        let e = c.shadow_extent;
+        let proj = orthographic(-e, e, -e, e, 0.01, 6.0);
+        (proj * view, dir)
+    }
+
+    /// Renders the world as seen by `camera`.
+    pub fn render(&mut self, world: &World, camera: &Camera) -> Result<Frame, RenderError> {
+        camera.validate()?;
+        self.ensure_targets(camera.width, camera.height);
+
+        // Instances: every visible collider in the collider set's (deterministic) order,
+        // then the visual attachments in insertion order.
+        self.scratch.clear();
+        self.draws.clear();
+        let physics = world.physics();
+        let visuals = world.visuals();
+        for (handle, collider) in physics.colliders.iter() {
+            if collider.is_sensor() || visuals.is_hidden(handle) {
+                continue;
+            }
+            let shape = collider.shared_shape().clone();
+            self.push_instance(&shape, collider.position(), visuals.material(handle));
+        }
+        for a in visuals.attachments() {
+            let Some(body) = physics.bodies.get(a.body) else {
+                continue;
+            };
+            let pose = body.position() * a.local_pose;
+            self.push_instance(&a.shape, &pose, a.material);
+        }
+        if self.scratch.len() > self.instance_capacity {
+            self.instance_capacity = self.scratch.len().next_power_of_two();
+            self.instances = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("instances"),
+                size: (self.instance_capacity * std::mem::size_of::<Instance>()) as u64,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+        }
+        if !self.scratch.is_empty() {
+            self.queue
+                .write_buffer(&self.instances, 0, bytemuck::cast_slice(&self.scratch));
+        }
+        let (light_vp, dir) = self.light_view_proj();
+        let globals = Globals {
+            view_proj: camera.view_proj().to_cols_array_2d(),
+            light_view_proj: light_vp.to_cols_array_2d(),
+            light_dir: [dir.x, dir.y, dir.z, self.config.ambient.clamp(0.0, 1.0)],
+            shadow: [1.0 / self.config.shadow_map_size as f32, 0.0015, 0.0, 0.0],
+        };
+        self.queue
+            .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
+
+        let Some(targets) = self.targets.as_ref() else {
+            return Err(RenderError::Readback("no render targets".into()));
+        };
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("shadow pass"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.shadow_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.shadow_pipeline);
+            pass.set_bind_group(0, &self.shadow_bind_group, &[]);
+            pass.set_vertex_buffer(1, self.instances.slice(..));
+            for &(mesh, instance) in &self.draws {
+                let m = &self.meshes[&mesh];
+                pass.set_vertex_buffer(0, m.vertices.slice(..));
+                pass.draw(0..m.count, instance..instance + 1);
+            }
+        }
+        {
+            let [r, g, b] = self.config.background;
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("scene pass"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &targets.color,
+                    depth_slice: None,
+                    resolve_target: targets.resolve.as_ref(),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &targets.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.scene_pipeline);
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            pass.set_vertex_buffer(1, self.instances.slice(..));
+            for &(mesh, instance) in &self.draws {
+                let m = &self.meshes[&mesh];
+                pass.set_vertex_buffer(0, m.vertices.slice(..));
+                pass.draw(0..m.count, instance..instance + 1);
+            }
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &targets.resolve_texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &targets.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(targets.padded_row),
+                    rows_per_image: Some(targets.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: targets.width,
+                height: targets.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([encoder.finish()]);
+        let slice = targets.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let (w, h) = (targets.width as usize, targets.height as usize);
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            for row in data.chunks(targets.padded_row as usize).take(h) {
+                for px in row[..w * 4].chunks_exact(4) {
+                    rgb.extend_from_slice(&px[..3]);
+                }
+            }
+        }
+        targets.readback.unmap();
+        Ok(Frame::new(targets.width, targets.height, rgb))
+    }
+}

@@ -1,0 +1,130 @@
+//! The off-screen renderer on primitive scenes: projection geometry, determinism,
+//! shadows, bad input.
+
+#![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
+
+use dpl_sim::render::{Camera, Frame, MAX_SIZE, RenderError, Renderer, RendererConfig};
+use dpl_sim::scene::{BoxBuilder, TableBuilder};
+use dpl_sim::{Material, World, WorldBuilder};
+
+fn renderer() -> Renderer {
+    Renderer::new(RendererConfig::default()).expect("a graphics adapter (install mesa-vulkan-drivers)")
+}
+
+fn is_red(p: [u8; 3]) -> bool {
+    i32::from(p[0]) > i32::from(p[1]) + 50 && i32::from(p[0]) > i32::from(p[2]) + 50
+}
+
+fn centroid(frame: &Frame, pred: impl Fn([u8; 3]) -> bool) -> Option<[f64; 2]> {
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+    for y in 0..frame.height() {
+        for x in 0..frame.width() {
+            if pred(frame.pixel(x, y)) {
+                sx += f64::from(x) + 0.5;
+                sy += f64::from(y) + 0.5;
+                n += 1.0;
+            }
+        }
+    }
+    (n > 0.0).then(|| [sx / n, sy / n])
+}
+
+fn cube_world(at: [f64; 3], edge: f64) -> World {
+    let mut world = WorldBuilder::new().build().unwrap();
+    let (_, c) = BoxBuilder::cube(edge, 0.1).position(at).build(&mut world);
+    world.visuals_mut().set_material(c, Material::solid(0.9, 0.0, 0.0));
+    world
+}
+
+/// A red cube placed at a known point appears where the camera projection puts it.
+#[test]
+fn cube_appears_at_the_projected_pixel() {
+    let mut r = renderer();
+    let cameras = [
+        Camera::new([1.0, 0.3, 0.8], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 45.0, 64, 64),
+        Camera::new([-0.5, -1.2, 0.4], [0.1, 0.1, 0.1], [0.0, 0.0, 1.0], 60.0, 96, 64),
+        Camera::new([0.2, 0.0, 1.5], [0.2, 0.0, 0.0], [1.0, 0.0, 0.0], 40.0, 64, 64),
+    ];
+    let points = [[0.0, 0.0, 0.0], [0.15, -0.1, 0.05], [0.3, 0.12, 0.1]];
+    for cam in cameras {
+        for p in points {
+            let world = cube_world(p, 0.04);
+            let frame = r.render(&world, &cam).unwrap();
+            let expected = cam.project(p).unwrap();
+            let found = centroid(&frame, is_red).unwrap_or_else(|| panic!("cube at {p:?} not visible from {cam:?}"));
+            let err = ((found[0] - expected[0]).powi(2) + (found[1] - expected[1]).powi(2)).sqrt();
+            assert!(err <= 1.0, "cube at {p:?}: pixel {found:?}, projection {expected:?} ({err:.2} px)");
+        }
+    }
+}
+
+/// Rendering the same state twice gives identical bytes; the renderer is reused.
+#[test]
+fn rendering_is_deterministic() {
+    let mut r = renderer();
+    let mut world = cube_world([0.4, 0.0, 0.1], 0.05);
+    TableBuilder::new().build(&mut world);
+    let cam = Camera::new([1.2, 0.4, 0.7], [0.35, 0.0, 0.05], [0.0, 0.0, 1.0], 45.0, 64, 64);
+    let a = r.render(&world, &cam).unwrap();
+    let b = r.render(&world, &cam).unwrap();
+    assert_eq!(a.as_raw(), b.as_raw());
+    let mut fresh = renderer();
+    assert_eq!(fresh.render(&world, &cam).unwrap().as_raw(), a.as_raw());
+    // A different size reuses nothing stale.
+    let big = r.render(&world, &cam.with_size(128, 96)).unwrap();
+    assert_eq!((big.width(), big.height(), big.as_raw().len()), (128, 96, 128 * 96 * 3));
+    assert_eq!(r.render(&world, &cam).unwrap().as_raw(), a.as_raw());
+}
+
+/// A cube between the light and the table darkens the table: there is a shadow.
+#[test]
+fn objects_cast_shadows() {
+    let mut r = renderer();
+    let config = *r.config();
+    let top_view = Camera::new([0.35, 0.0, 1.6], [0.35, 0.0, 0.0], [1.0, 0.0, 0.0], 40.0, 64, 64);
+    let mut empty = WorldBuilder::new().build().unwrap();
+    let t = TableBuilder::new().build(&mut empty);
+    empty.visuals_mut().set_material(t.collider, Material::solid(0.8, 0.8, 0.8));
+    let base = r.render(&empty, &top_view).unwrap();
+    let mut with_cube = WorldBuilder::new().build().unwrap();
+    let t = TableBuilder::new().build(&mut with_cube);
+    with_cube.visuals_mut().set_material(t.collider, Material::solid(0.8, 0.8, 0.8));
+    BoxBuilder::cube(0.1, 0.1).position([0.35, 0.0, 0.2]).build(&mut with_cube);
+    let shaded = r.render(&with_cube, &top_view).unwrap();
+    // The shadow falls along the light direction from the cube, onto the table.
+    let d = config.light_dir;
+    let s = 0.2 / -d[2] as f64;
+    let spot = [0.35 + f64::from(d[0]) * s, f64::from(d[1]) * s, 0.0];
+    let [px, py] = top_view.project(spot).unwrap();
+    let (x, y) = (px as u32, py as u32);
+    let lum = |p: [u8; 3]| p.iter().map(|&v| u32::from(v)).sum::<u32>();
+    assert!(
+        lum(shaded.pixel(x, y)) + 60 < lum(base.pixel(x, y)),
+        "table at the shadow spot: {:?} with the cube vs {:?} without",
+        shaded.pixel(x, y),
+        base.pixel(x, y)
+    );
+}
+
+/// Bad cameras are clear errors, not panics.
+#[test]
+fn bad_cameras_are_rejected() {
+    let mut r = renderer();
+    let world = cube_world([0.0; 3], 0.05);
+    let ok = Camera::new([1.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 45.0, 64, 64);
+    let cases: Vec<(Camera, &str)> = vec![
+        (ok.with_size(0, 64), "width 0"),
+        (ok.with_size(64, MAX_SIZE + 1), "height 1025"),
+        (Camera { up: [-1.0, 0.0, -1.0], ..ok }, "looks along its up vector"),
+        (Camera { target: ok.eye, ..ok }, "eye and target coincide"),
+        (Camera { fov_y_deg: 0.0, ..ok }, "field of view"),
+        (Camera { eye: [f64::NAN, 0.0, 0.0], ..ok }, "not finite"),
+    ];
+    for (cam, needle) in cases {
+        let err = r.render(&world, &cam).unwrap_err();
+        assert!(matches!(err, RenderError::BadSize { .. } | RenderError::BadCamera(_)));
+        assert!(err.to_string().contains(needle), "`{err}` should mention `{needle}`");
+    }
+    // The renderer still works afterwards.
+    r.render(&world, &ok).unwrap();
+}
