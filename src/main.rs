@@ -2,7 +2,6 @@
 
 mod cli;
 
-
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {

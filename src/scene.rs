@@ -21,8 +21,22 @@ impl CameraKind {
     /// The camera at `size` × `size` pixels.
     pub fn camera(self, size: u32) -> Camera {
         match self {
-            Self::Task => Camera::new([1.3, 0.0, 0.85], [0.32, 0.0, 0.25], [0.0, 0.0, 1.0], 52.0, size, size),
-            Self::Birdseye => Camera::new([1.3, 1.0, 1.2], [0.3, 0.0, 0.2], [0.0, 0.0, 1.0], 50.0, size, size),
+            Self::Task => Camera::new(
+                [1.3, 0.0, 0.85],
+                [0.32, 0.0, 0.25],
+                [0.0, 0.0, 1.0],
+                52.0,
+                size,
+                size,
+            ),
+            Self::Birdseye => Camera::new(
+                [1.3, 1.0, 1.2],
+                [0.3, 0.0, 0.2],
+                [0.0, 0.0, 1.0],
+                50.0,
+                size,
+                size,
+            ),
         }
     }
 
@@ -47,6 +61,12 @@ pub fn panda_on_table(q: &[f64; 7]) -> anyhow::Result<(World, Panda)> {
     let table = TableBuilder::new().build(&mut world);
     world.visuals_mut().set_material(table.collider, TABLE);
     let model = panda::model().context("loading the embedded Panda")?;
-    let robot = Panda::spawn(&mut world, &model, &PandaConfig::default(), q, panda::MAX_WIDTH)?;
+    let robot = Panda::spawn(
+        &mut world,
+        &model,
+        &PandaConfig::default(),
+        q,
+        panda::MAX_WIDTH,
+    )?;
     Ok((world, robot))
 }

@@ -18,15 +18,22 @@ use std::path::{Path, PathBuf};
 const TOLERANCE: f64 = 4.0;
 
 fn renderer() -> Renderer {
-    Renderer::new(RendererConfig::default()).expect("a graphics adapter (install mesa-vulkan-drivers)")
+    Renderer::new(RendererConfig::default())
+        .expect("a graphics adapter (install mesa-vulkan-drivers)")
 }
 
 fn golden_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/golden").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/golden")
+        .join(name)
 }
 
 fn mean_abs_diff(a: &[u8], b: &[u8]) -> f64 {
-    a.iter().zip(b).map(|(&x, &y)| f64::from(x.abs_diff(y))).sum::<f64>() / a.len() as f64
+    a.iter()
+        .zip(b)
+        .map(|(&x, &y)| f64::from(x.abs_diff(y)))
+        .sum::<f64>()
+        / a.len() as f64
 }
 
 fn check_golden(name: &str, frame: &Frame) {
@@ -37,7 +44,12 @@ fn check_golden(name: &str, frame: &Frame) {
         return;
     }
     let golden = image::open(&path)
-        .unwrap_or_else(|e| panic!("golden image {} unreadable ({e}); DPL_BLESS=1 writes it", path.display()))
+        .unwrap_or_else(|e| {
+            panic!(
+                "golden image {} unreadable ({e}); DPL_BLESS=1 writes it",
+                path.display()
+            )
+        })
         .to_rgb8();
     assert_eq!(
         (golden.width(), golden.height()),
@@ -48,21 +60,30 @@ fn check_golden(name: &str, frame: &Frame) {
     if diff > TOLERANCE {
         let out = std::env::temp_dir().join(format!("actual-{name}"));
         frame.to_image().save(&out).unwrap();
-        panic!("{name}: mean absolute difference {diff:.2} > {TOLERANCE} (actual frame written to {})", out.display());
+        panic!(
+            "{name}: mean absolute difference {diff:.2} > {TOLERANCE} (actual frame written to {})",
+            out.display()
+        );
     }
 }
 
 const POSE: [f64; 7] = [0.5, -0.3, 0.2, -2.0, 0.1, 1.8, -0.4];
 
 fn with_red_cube(world: &mut World) {
-    let (_, c) = BoxBuilder::cube(0.05, 0.1).position([0.5, 0.1, 0.025]).build(world);
-    world.visuals_mut().set_material(c, Material::solid(0.8, 0.05, 0.05));
+    let (_, c) = BoxBuilder::cube(0.05, 0.1)
+        .position([0.5, 0.1, 0.025])
+        .build(world);
+    world
+        .visuals_mut()
+        .set_material(c, Material::solid(0.8, 0.05, 0.05));
 }
 
 #[test]
 fn golden_panda_ready_task_camera() {
     let (world, _) = panda_on_table(&panda::READY).unwrap();
-    let frame = renderer().render(&world, &CameraKind::Task.camera(64)).unwrap();
+    let frame = renderer()
+        .render(&world, &CameraKind::Task.camera(64))
+        .unwrap();
     check_golden("panda_ready_task_64.png", &frame);
 }
 
@@ -70,7 +91,9 @@ fn golden_panda_ready_task_camera() {
 fn golden_panda_pose_birdseye_with_cube() {
     let (mut world, _) = panda_on_table(&POSE).unwrap();
     with_red_cube(&mut world);
-    let frame = renderer().render(&world, &CameraKind::Birdseye.camera(128)).unwrap();
+    let frame = renderer()
+        .render(&world, &CameraKind::Birdseye.camera(128))
+        .unwrap();
     check_golden("panda_pose_birdseye_128.png", &frame);
 }
 
@@ -81,15 +104,27 @@ fn golden_comparison_detects_a_moved_camera() {
     let mut cam = CameraKind::Task.camera(64);
     cam.eye[1] += 0.1;
     let frame = renderer().render(&world, &cam).unwrap();
-    let golden = image::open(golden_path("panda_ready_task_64.png")).unwrap().to_rgb8();
+    let golden = image::open(golden_path("panda_ready_task_64.png"))
+        .unwrap()
+        .to_rgb8();
     let diff = mean_abs_diff(golden.as_raw(), frame.as_raw());
-    assert!(diff > TOLERANCE, "a moved camera should not match the golden image (diff {diff:.2})");
+    assert!(
+        diff > TOLERANCE,
+        "a moved camera should not match the golden image (diff {diff:.2})"
+    );
 }
 
 /// Moving the arm changes the pixels around the arm and leaves the empty background alone.
 #[test]
 fn moving_the_arm_changes_only_the_arm_region() {
-    let cam = Camera::new([1.6, 0.0, 0.9], [0.3, 0.0, 0.35], [0.0, 0.0, 1.0], 50.0, 96, 96);
+    let cam = Camera::new(
+        [1.6, 0.0, 0.9],
+        [0.3, 0.0, 0.35],
+        [0.0, 0.0, 1.0],
+        50.0,
+        96,
+        96,
+    );
     let mut r = renderer();
     let (a, _) = panda_on_table(&panda::READY).unwrap();
     let mut q = panda::READY;
@@ -105,17 +140,31 @@ fn moving_the_arm_changes_only_the_arm_region() {
             }
         }
     }
-    assert!(changed > 100, "turning joint 1 should change the image ({changed} pixels)");
+    assert!(
+        changed > 100,
+        "turning joint 1 should change the image ({changed} pixels)"
+    );
     // Top corners show only the background in both frames.
     for (x, y) in [(0, 0), (95, 0), (2, 3), (93, 2)] {
-        assert_eq!(fa.pixel(x, y), fb.pixel(x, y), "background pixel ({x},{y}) changed");
+        assert_eq!(
+            fa.pixel(x, y),
+            fb.pixel(x, y),
+            "background pixel ({x},{y}) changed"
+        );
     }
     // The hand's projected position changed colour (the arm left or arrived there).
     let model = panda::model().unwrap();
     let chain = model.tree().chain_to(panda::HAND_FRAME).unwrap();
-    let hand = model.tree().chain_fk(&chain, &panda::READY).translation.vector;
+    let hand = model
+        .tree()
+        .chain_fk(&chain, &panda::READY)
+        .translation
+        .vector;
     let [px, py] = cam.project([hand.x, hand.y, hand.z]).unwrap();
-    assert_ne!(fa.pixel(px as u32, py as u32), fb.pixel(px as u32, py as u32));
+    assert_ne!(
+        fa.pixel(px as u32, py as u32),
+        fb.pixel(px as u32, py as u32)
+    );
 }
 
 fn dpl(args: &[&str], backend: Option<&str>) -> std::process::Output {
@@ -135,17 +184,28 @@ fn render_command_on_both_software_backends() {
     let mut frames = Vec::new();
     for backend in ["vulkan", "gl"] {
         let out = dir.path().join(format!("{backend}.png"));
-        let o = dpl(&["render", "--camera", "task", "--out", out.to_str().unwrap()], Some(backend));
+        let o = dpl(
+            &["render", "--camera", "task", "--out", out.to_str().unwrap()],
+            Some(backend),
+        );
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "{backend}: {stderr}");
-        assert!(stderr.contains(&format!("on {backend}")), "{backend}: {stderr}");
+        assert!(
+            stderr.contains(&format!("on {backend}")),
+            "{backend}: {stderr}"
+        );
         let img = image::open(&out).unwrap().to_rgb8();
         assert_eq!((img.width(), img.height()), (64, 64));
         frames.push(img);
     }
     let diff = mean_abs_diff(frames[0].as_raw(), frames[1].as_raw());
-    assert!(diff <= TOLERANCE, "vulkan and gl frames differ by {diff:.2}");
-    let golden = image::open(golden_path("panda_ready_task_64.png")).unwrap().to_rgb8();
+    assert!(
+        diff <= TOLERANCE,
+        "vulkan and gl frames differ by {diff:.2}"
+    );
+    let golden = image::open(golden_path("panda_ready_task_64.png"))
+        .unwrap()
+        .to_rgb8();
     assert!(mean_abs_diff(golden.as_raw(), frames[1].as_raw()) <= TOLERANCE);
 }
 
@@ -156,19 +216,40 @@ fn render_command_rejects_bad_input() {
     let out = out.to_str().unwrap();
     for (args, needle) in [
         (vec!["render", "--size", "0", "--out", out], "width 0"),
-        (vec!["render", "--size", "2048", "--out", out], "between 1 and 1024"),
-        (vec!["render", "--q", "0,0,0", "--out", out], "7 arm joint positions"),
-        (vec!["render", "--q", "0,0,0,0.5,0,0,0", "--out", out], "outside its limits"),
-        (vec!["render", "--out", "/no/such/dir/x.png"], "/no/such/dir/x.png"),
+        (
+            vec!["render", "--size", "2048", "--out", out],
+            "between 1 and 1024",
+        ),
+        (
+            vec!["render", "--q", "0,0,0", "--out", out],
+            "7 arm joint positions",
+        ),
+        (
+            vec!["render", "--q", "0,0,0,0.5,0,0,0", "--out", out],
+            "outside its limits",
+        ),
+        (
+            vec!["render", "--out", "/no/such/dir/x.png"],
+            "/no/such/dir/x.png",
+        ),
     ] {
         let o = dpl(&args, None);
         let stderr = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success() && !stderr.contains("panicked"), "{args:?}: {stderr}");
-        assert!(stderr.contains(needle), "{args:?}: `{stderr}` should mention `{needle}`");
+        assert!(
+            !o.status.success() && !stderr.contains("panicked"),
+            "{args:?}: {stderr}"
+        );
+        assert!(
+            stderr.contains(needle),
+            "{args:?}: `{stderr}` should mention `{needle}`"
+        );
     }
     let none = dpl(&["render", "--out", out], Some("dx12"));
     let stderr = String::from_utf8_lossy(&none.stderr);
     assert!(!none.status.success());
-    assert!(stderr.contains("no graphics adapter") && stderr.contains("mesa-vulkan-drivers"), "{stderr}");
+    assert!(
+        stderr.contains("no graphics adapter") && stderr.contains("mesa-vulkan-drivers"),
+        "{stderr}"
+    );
     assert!(!Path::new(out).exists(), "no file is written on error");
 }

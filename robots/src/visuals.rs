@@ -27,7 +27,11 @@ fn material_of(visual: &urdf_rs::Visual, robot: &urdf_rs::Robot, fallback: Mater
 }
 
 /// The shapes of one URDF geometry, each with its pose in the geometry frame.
-fn shapes_of(geometry: &urdf_rs::Geometry, model: &UrdfModel, link: &str) -> Result<Vec<(SharedShape, Pose)>, UrdfError> {
+fn shapes_of(
+    geometry: &urdf_rs::Geometry,
+    model: &UrdfModel,
+    link: &str,
+) -> Result<Vec<(SharedShape, Pose)>, UrdfError> {
     Ok(match geometry {
         urdf_rs::Geometry::Box { size } => {
             let [x, y, z] = size.0.map(|v| v as Real / 2.0);
@@ -43,9 +47,14 @@ fn shapes_of(geometry: &urdf_rs::Geometry, model: &UrdfModel, link: &str) -> Res
             Pose::rotation(Vector::X * std::f32::consts::FRAC_PI_2),
         )],
         urdf_rs::Geometry::Capsule { radius, length } => {
-            vec![(SharedShape::capsule_z(*length as Real / 2.0, *radius as Real), Pose::IDENTITY)]
+            vec![(
+                SharedShape::capsule_z(*length as Real / 2.0, *radius as Real),
+                Pose::IDENTITY,
+            )]
         }
-        urdf_rs::Geometry::Sphere { radius } => vec![(SharedShape::ball(*radius as Real), Pose::IDENTITY)],
+        urdf_rs::Geometry::Sphere { radius } => {
+            vec![(SharedShape::ball(*radius as Real), Pose::IDENTITY)]
+        }
         urdf_rs::Geometry::Mesh { filename, scale } => {
             let scale = scale
                 .map(|s| Vector::new(s[0] as Real, s[1] as Real, s[2] as Real))
@@ -72,7 +81,11 @@ fn shapes_of(geometry: &urdf_rs::Geometry, model: &UrdfModel, link: &str) -> Res
 /// Attaches every `<visual>` of the robot's links to their bodies, with the URDF colours,
 /// and hides the collision shapes of links that have visuals (collision shapes are drawn
 /// for links without any). Links without a body (empty frames merged away) draw nothing.
-pub(crate) fn attach_visuals(model: &UrdfModel, robot: &RobotHandle, world: &mut World) -> Result<(), UrdfError> {
+pub(crate) fn attach_visuals(
+    model: &UrdfModel,
+    robot: &RobotHandle,
+    world: &mut World,
+) -> Result<(), UrdfError> {
     let urdf = model.robot();
     let fallback = Material::solid(0.6, 0.6, 0.62);
     for (link, handle) in urdf.links.iter().zip(&robot.links) {

@@ -8,7 +8,8 @@ use dpl_sim::scene::{BoxBuilder, TableBuilder};
 use dpl_sim::{Material, World, WorldBuilder};
 
 fn renderer() -> Renderer {
-    Renderer::new(RendererConfig::default()).expect("a graphics adapter (install mesa-vulkan-drivers)")
+    Renderer::new(RendererConfig::default())
+        .expect("a graphics adapter (install mesa-vulkan-drivers)")
 }
 
 fn is_red(p: [u8; 3]) -> bool {
@@ -32,7 +33,9 @@ fn centroid(frame: &Frame, pred: impl Fn([u8; 3]) -> bool) -> Option<[f64; 2]> {
 fn cube_world(at: [f64; 3], edge: f64) -> World {
     let mut world = WorldBuilder::new().build().unwrap();
     let (_, c) = BoxBuilder::cube(edge, 0.1).position(at).build(&mut world);
-    world.visuals_mut().set_material(c, Material::solid(0.9, 0.0, 0.0));
+    world
+        .visuals_mut()
+        .set_material(c, Material::solid(0.9, 0.0, 0.0));
     world
 }
 
@@ -41,9 +44,30 @@ fn cube_world(at: [f64; 3], edge: f64) -> World {
 fn cube_appears_at_the_projected_pixel() {
     let mut r = renderer();
     let cameras = [
-        Camera::new([1.0, 0.3, 0.8], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 45.0, 64, 64),
-        Camera::new([-0.5, -1.2, 0.4], [0.1, 0.1, 0.1], [0.0, 0.0, 1.0], 60.0, 96, 64),
-        Camera::new([0.2, 0.0, 1.5], [0.2, 0.0, 0.0], [1.0, 0.0, 0.0], 40.0, 64, 64),
+        Camera::new(
+            [1.0, 0.3, 0.8],
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+            45.0,
+            64,
+            64,
+        ),
+        Camera::new(
+            [-0.5, -1.2, 0.4],
+            [0.1, 0.1, 0.1],
+            [0.0, 0.0, 1.0],
+            60.0,
+            96,
+            64,
+        ),
+        Camera::new(
+            [0.2, 0.0, 1.5],
+            [0.2, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            40.0,
+            64,
+            64,
+        ),
     ];
     let points = [[0.0, 0.0, 0.0], [0.15, -0.1, 0.05], [0.3, 0.12, 0.1]];
     for cam in cameras {
@@ -51,9 +75,13 @@ fn cube_appears_at_the_projected_pixel() {
             let world = cube_world(p, 0.04);
             let frame = r.render(&world, &cam).unwrap();
             let expected = cam.project(p).unwrap();
-            let found = centroid(&frame, is_red).unwrap_or_else(|| panic!("cube at {p:?} not visible from {cam:?}"));
+            let found = centroid(&frame, is_red)
+                .unwrap_or_else(|| panic!("cube at {p:?} not visible from {cam:?}"));
             let err = ((found[0] - expected[0]).powi(2) + (found[1] - expected[1]).powi(2)).sqrt();
-            assert!(err <= 1.0, "cube at {p:?}: pixel {found:?}, projection {expected:?} ({err:.2} px)");
+            assert!(
+                err <= 1.0,
+                "cube at {p:?}: pixel {found:?}, projection {expected:?} ({err:.2} px)"
+            );
         }
     }
 }
@@ -64,7 +92,14 @@ fn rendering_is_deterministic() {
     let mut r = renderer();
     let mut world = cube_world([0.4, 0.0, 0.1], 0.05);
     TableBuilder::new().build(&mut world);
-    let cam = Camera::new([1.2, 0.4, 0.7], [0.35, 0.0, 0.05], [0.0, 0.0, 1.0], 45.0, 64, 64);
+    let cam = Camera::new(
+        [1.2, 0.4, 0.7],
+        [0.35, 0.0, 0.05],
+        [0.0, 0.0, 1.0],
+        45.0,
+        64,
+        64,
+    );
     let a = r.render(&world, &cam).unwrap();
     let b = r.render(&world, &cam).unwrap();
     assert_eq!(a.as_raw(), b.as_raw());
@@ -72,7 +107,10 @@ fn rendering_is_deterministic() {
     assert_eq!(fresh.render(&world, &cam).unwrap().as_raw(), a.as_raw());
     // A different size reuses nothing stale.
     let big = r.render(&world, &cam.with_size(128, 96)).unwrap();
-    assert_eq!((big.width(), big.height(), big.as_raw().len()), (128, 96, 128 * 96 * 3));
+    assert_eq!(
+        (big.width(), big.height(), big.as_raw().len()),
+        (128, 96, 128 * 96 * 3)
+    );
     assert_eq!(r.render(&world, &cam).unwrap().as_raw(), a.as_raw());
 }
 
@@ -81,15 +119,28 @@ fn rendering_is_deterministic() {
 fn objects_cast_shadows() {
     let mut r = renderer();
     let config = *r.config();
-    let top_view = Camera::new([0.35, 0.0, 1.6], [0.35, 0.0, 0.0], [1.0, 0.0, 0.0], 40.0, 64, 64);
+    let top_view = Camera::new(
+        [0.35, 0.0, 1.6],
+        [0.35, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        40.0,
+        64,
+        64,
+    );
     let mut empty = WorldBuilder::new().build().unwrap();
     let t = TableBuilder::new().build(&mut empty);
-    empty.visuals_mut().set_material(t.collider, Material::solid(0.8, 0.8, 0.8));
+    empty
+        .visuals_mut()
+        .set_material(t.collider, Material::solid(0.8, 0.8, 0.8));
     let base = r.render(&empty, &top_view).unwrap();
     let mut with_cube = WorldBuilder::new().build().unwrap();
     let t = TableBuilder::new().build(&mut with_cube);
-    with_cube.visuals_mut().set_material(t.collider, Material::solid(0.8, 0.8, 0.8));
-    BoxBuilder::cube(0.1, 0.1).position([0.35, 0.0, 0.2]).build(&mut with_cube);
+    with_cube
+        .visuals_mut()
+        .set_material(t.collider, Material::solid(0.8, 0.8, 0.8));
+    BoxBuilder::cube(0.1, 0.1)
+        .position([0.35, 0.0, 0.2])
+        .build(&mut with_cube);
     let shaded = r.render(&with_cube, &top_view).unwrap();
     // The shadow falls along the light direction from the cube, onto the table.
     let d = config.light_dir;
@@ -111,20 +162,86 @@ fn objects_cast_shadows() {
 fn bad_cameras_are_rejected() {
     let mut r = renderer();
     let world = cube_world([0.0; 3], 0.05);
-    let ok = Camera::new([1.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 45.0, 64, 64);
+    let ok = Camera::new(
+        [1.0, 0.0, 1.0],
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0],
+        45.0,
+        64,
+        64,
+    );
     let cases: Vec<(Camera, &str)> = vec![
         (ok.with_size(0, 64), "width 0"),
         (ok.with_size(64, MAX_SIZE + 1), "height 1025"),
-        (Camera { up: [-1.0, 0.0, -1.0], ..ok }, "looks along its up vector"),
-        (Camera { target: ok.eye, ..ok }, "eye and target coincide"),
-        (Camera { fov_y_deg: 0.0, ..ok }, "field of view"),
-        (Camera { eye: [f64::NAN, 0.0, 0.0], ..ok }, "not finite"),
+        (
+            Camera {
+                up: [-1.0, 0.0, -1.0],
+                ..ok
+            },
+            "looks along its up vector",
+        ),
+        (
+            Camera {
+                target: ok.eye,
+                ..ok
+            },
+            "eye and target coincide",
+        ),
+        (
+            Camera {
+                fov_y_deg: 0.0,
+                ..ok
+            },
+            "field of view",
+        ),
+        (
+            Camera {
+                eye: [f64::NAN, 0.0, 0.0],
+                ..ok
+            },
+            "not finite",
+        ),
     ];
     for (cam, needle) in cases {
         let err = r.render(&world, &cam).unwrap_err();
-        assert!(matches!(err, RenderError::BadSize { .. } | RenderError::BadCamera(_)));
-        assert!(err.to_string().contains(needle), "`{err}` should mention `{needle}`");
+        assert!(matches!(
+            err,
+            RenderError::BadSize { .. } | RenderError::BadCamera(_)
+        ));
+        assert!(
+            err.to_string().contains(needle),
+            "`{err}` should mention `{needle}`"
+        );
     }
     // The renderer still works afterwards.
     r.render(&world, &ok).unwrap();
+}
+
+/// Frames convert to images, PNG and animated GIF files that read back.
+#[test]
+fn frames_write_png_and_gif() {
+    use dpl_sim::render::{save_gif, save_png};
+    let mut r = renderer();
+    let dir = tempfile::tempdir().unwrap();
+    let cam = Camera::new([1.0, 0.3, 0.8], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 45.0, 48, 32);
+    let mut images = Vec::new();
+    for k in 0..3 {
+        let world = cube_world([0.05 * f64::from(k), 0.0, 0.0], 0.05);
+        let frame = r.render(&world, &cam).unwrap();
+        assert_eq!(frame.as_raw().len(), 48 * 32 * 3, "[H, W, 3] bytes");
+        let image = frame.to_image();
+        assert_eq!(image.get_pixel(5, 7).0, frame.pixel(5, 7));
+        images.push(image);
+    }
+    let png = dir.path().join("a.png");
+    save_png(&images[0], &png).unwrap();
+    assert_eq!(image::open(&png).unwrap().to_rgb8(), images[0]);
+    let gif = dir.path().join("a.gif");
+    save_gif(&images, 100, &gif).unwrap();
+    let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(std::fs::File::open(&gif).unwrap())).unwrap();
+    use image::AnimationDecoder;
+    assert_eq!(decoder.into_frames().count(), 3);
+    let err = save_png(&images[0], dir.path().join("missing/dir/a.png")).unwrap_err();
+    assert!(err.to_string().contains("missing/dir/a.png"), "{err}");
+    assert!(save_gif(&[], 100, dir.path().join("empty.gif")).is_err());
 }

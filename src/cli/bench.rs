@@ -3,8 +3,8 @@
 use clap::Subcommand;
 use dpl_robots::panda::{self, Panda, PandaConfig};
 use dpl_sim::WorldBuilder;
-use dpl_sim::scene::{BoxBuilder, TableBuilder};
 use dpl_sim::render::{Renderer, RendererConfig};
+use dpl_sim::scene::{BoxBuilder, TableBuilder};
 use dpl_testbed::scene::CameraKind;
 use std::time::Instant;
 

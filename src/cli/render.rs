@@ -1,10 +1,10 @@
 //! `dpl render`: one frame of the scene to a PNG.
 
-use dpl_testbed::scene::{CameraKind, panda_on_table};
 use anyhow::{Context, bail};
 use clap::Args;
 use dpl_robots::panda;
 use dpl_sim::render::{Renderer, RendererConfig, save_png};
+use dpl_testbed::scene::{CameraKind, panda_on_table};
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -43,7 +43,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let (world, _robot) = panda_on_table(&q)?;
     let mut renderer = Renderer::new(RendererConfig::default())?;
     let frame = renderer.render(&world, &camera)?;
-    save_png(&frame.to_image(), &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    save_png(&frame.to_image(), &args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
     eprintln!(
         "wrote {} ({}x{}, {} on {})",
         args.out.display(),

@@ -42,7 +42,14 @@ fn v3(a: [f64; 3]) -> Vec3 {
 
 impl Camera {
     /// A camera with near 0.02 m and far 10 m.
-    pub fn new(eye: [f64; 3], target: [f64; 3], up: [f64; 3], fov_y_deg: f64, width: u32, height: u32) -> Self {
+    pub fn new(
+        eye: [f64; 3],
+        target: [f64; 3],
+        up: [f64; 3],
+        fov_y_deg: f64,
+        width: u32,
+        height: u32,
+    ) -> Self {
         Self {
             eye,
             target,
@@ -81,7 +88,9 @@ impl Camera {
             .chain([&self.fov_y_deg, &self.near, &self.far])
             .all(|v| v.is_finite());
         if !finite {
-            return Err(RenderError::BadCamera("a camera value is not finite".into()));
+            return Err(RenderError::BadCamera(
+                "a camera value is not finite".into(),
+            ));
         }
         if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
             return Err(RenderError::BadCamera(format!(

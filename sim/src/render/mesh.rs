@@ -4,7 +4,8 @@ use bytemuck::{Pod, Zeroable};
 use rapier3d::geometry::Shape;
 use rapier3d::math::{Pose, Vector};
 
-/// One vertex: position and face normal in the shape frame.
+/// One vertex: position and face normal in the shape frame, and the index of the object it
+/// belongs to within its draw batch.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct Vertex {
@@ -12,10 +13,12 @@ pub struct Vertex {
     pub position: [f32; 3],
     /// Unit normal.
     pub normal: [f32; 3],
+    /// Object index within the batch.
+    pub object: u32,
 }
 
 /// Subdivisions of round shapes.
-const ROUND: u32 = 24;
+const ROUND: u32 = 12;
 
 /// Triangles of a shape in its own frame, or `None` for shapes with no surface to draw
 /// (half-spaces, heightfields, voxels are not drawn).
@@ -87,6 +90,7 @@ pub fn flat_vertices(vertices: &[Vector], indices: &[[u32; 3]], pose: &Pose) -> 
             out.push(Vertex {
                 position: [v.x, v.y, v.z],
                 normal: [n.x, n.y, n.z],
+                object: 0,
             });
         }
     }
@@ -105,7 +109,13 @@ mod tests {
         let verts = flat_vertices(&v, &i, &Pose::IDENTITY);
         assert_eq!(verts.len(), 36);
         for tri in verts.chunks(3) {
-            let c = tri.iter().fold([0.0f32; 3], |a, v| [a[0] + v.position[0], a[1] + v.position[1], a[2] + v.position[2]]);
+            let c = tri.iter().fold([0.0f32; 3], |a, v| {
+                [
+                    a[0] + v.position[0],
+                    a[1] + v.position[1],
+                    a[2] + v.position[2],
+                ]
+            });
             let dot: f32 = (0..3).map(|k| c[k] * tri[0].normal[k]).sum();
             assert!(dot > 0.0, "normal points out of the cube");
         }

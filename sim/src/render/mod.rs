@@ -125,17 +125,30 @@ struct Globals {
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
-struct Instance {
+struct Object {
     model: [[f32; 4]; 4],
     color: [f32; 4],
     pattern: [f32; 4],
 }
 
-struct GpuMesh {
-    /// Keeps the shape alive so its address (the cache key) is never reused.
+/// Objects per draw call (the shader's `BATCH`).
+const BATCH: usize = 128;
+/// Bytes of one batch of objects in the uniform buffer.
+const BATCH_BYTES: u64 = (BATCH * std::mem::size_of::<Object>()) as u64;
+
+/// A shape's flat-shaded triangles, kept with the shape so its address (the cache key) is
+/// never reused while cached.
+struct CpuMesh {
     _shape: SharedShape,
+    vertices: Vec<mesh::Vertex>,
+}
+
+/// The static vertex buffer of all drawn objects, rebuilt only when the set of drawn
+/// shapes changes.
+struct Geometry {
+    shapes: Vec<usize>,
     vertices: wgpu::Buffer,
-    count: u32,
+    batches: Vec<std::ops::Range<u32>>,
 }
 
 struct Targets {
@@ -161,12 +174,15 @@ pub struct Renderer {
     bind_group: wgpu::BindGroup,
     shadow_bind_group: wgpu::BindGroup,
     shadow_view: wgpu::TextureView,
-    instances: wgpu::Buffer,
-    instance_capacity: usize,
-    meshes: HashMap<usize, GpuMesh>,
+    objects_layout: wgpu::BindGroupLayout,
+    objects: wgpu::Buffer,
+    objects_group: wgpu::BindGroup,
+    object_batches: usize,
+    meshes: HashMap<usize, CpuMesh>,
+    geometry: Option<Geometry>,
     targets: Option<Targets>,
-    scratch: Vec<Instance>,
-    draws: Vec<(usize, u32)>,
+    scratch: Vec<Object>,
+    keys: Vec<usize>,
 }
 
 impl std::fmt::Debug for Renderer {
@@ -181,6 +197,17 @@ impl std::fmt::Debug for Renderer {
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+fn draw_batches(pass: &mut wgpu::RenderPass<'_>, geometry: &Geometry, objects: &wgpu::BindGroup) {
+    pass.set_vertex_buffer(0, geometry.vertices.slice(..));
+    for (k, range) in geometry.batches.iter().enumerate() {
+        if range.is_empty() {
+            continue;
+        }
+        pass.set_bind_group(1, objects, &[(k as u64 * BATCH_BYTES) as u32]);
+        pass.draw(range.clone(), 0..1);
+    }
+}
 
 fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
     let ty = match info.device_type {
@@ -202,14 +229,30 @@ impl Renderer {
     /// Picks an adapter (a real GPU first, then software; `WGPU_BACKEND` restricts the
     /// backends) and builds the pipelines.
     pub fn new(config: RendererConfig) -> Result<Self, RenderError> {
-        let descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-        let backends = descriptor.backends;
-        let instance = wgpu::Instance::new(descriptor);
-        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
-        adapters.sort_by_key(|a| rank(&a.get_info()));
-        let Some(adapter) = adapters.into_iter().next() else {
+        // WGPU_BACKEND restricts the backends; otherwise the primary backends (Vulkan, Metal,
+        // DX12) are searched first and GL only when they offer nothing (probing GL looks for
+        // display servers, which a headless machine does not have).
+        let from_env = wgpu::Backends::from_env();
+        let tries = match from_env {
+            Some(b) => vec![b],
+            None => vec![wgpu::Backends::PRIMARY, wgpu::Backends::GL],
+        };
+        let mut found = None;
+        for backends in &tries {
+            let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+            descriptor.backends = *backends;
+            let instance = wgpu::Instance::new(descriptor);
+            let mut adapters = pollster::block_on(instance.enumerate_adapters(*backends));
+            adapters.sort_by_key(|a| rank(&a.get_info()));
+            if let Some(a) = adapters.into_iter().next() {
+                found = Some(a);
+                break;
+            }
+        }
+        let Some(adapter) = found else {
+            let all = tries.iter().fold(wgpu::Backends::empty(), |a, b| a | *b);
             return Err(RenderError::NoAdapter {
-                backends: format!("{backends:?}"),
+                backends: format!("{all:?}"),
                 env: std::env::var("WGPU_BACKEND").unwrap_or_else(|_| "(unset)".into()),
             });
         };
@@ -267,28 +310,30 @@ impl Renderer {
                 },
             ],
         });
+        let objects_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("objects"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: true,
+                    min_binding_size: wgpu::BufferSize::new(BATCH_BYTES),
+                },
+                count: None,
+            }],
+        });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("scene"),
-            bind_group_layouts: &[Some(&layout)],
+            bind_group_layouts: &[Some(&layout), Some(&objects_layout)],
             immediate_size: 0,
         });
-        let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-        let instance_attrs = wgpu::vertex_attr_array![
-            2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4,
-            6 => Float32x4, 7 => Float32x4
-        ];
-        let buffers = [
-            Some(wgpu::VertexBufferLayout {
-                array_stride: std::mem::size_of::<mesh::Vertex>() as u64,
-                step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &vertex_attrs,
-            }),
-            Some(wgpu::VertexBufferLayout {
-                array_stride: std::mem::size_of::<Instance>() as u64,
-                step_mode: wgpu::VertexStepMode::Instance,
-                attributes: &instance_attrs,
-            }),
-        ];
+        let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32];
+        let buffers = [Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<mesh::Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &vertex_attrs,
+        })];
         let primitive = wgpu::PrimitiveState {
             cull_mode: None,
             ..Default::default()
@@ -338,11 +383,12 @@ impl Renderer {
                 count: None,
             }],
         });
-        let shadow_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("shadow"),
-            bind_group_layouts: &[Some(&shadow_layout)],
-            immediate_size: 0,
-        });
+        let shadow_pipeline_layout =
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("shadow"),
+                bind_group_layouts: &[Some(&shadow_layout), Some(&objects_layout)],
+                immediate_size: 0,
+            });
         let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("shadow"),
             layout: Some(&shadow_pipeline_layout),
@@ -425,13 +471,7 @@ impl Renderer {
                 resource: globals.as_entire_binding(),
             }],
         });
-        let instance_capacity = 64;
-        let instances = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("instances"),
-            size: (instance_capacity * std::mem::size_of::<Instance>()) as u64,
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let (objects, objects_group) = Self::objects_buffer(&device, &objects_layout, 1);
         Ok(Self {
             config,
             adapter: summary,
@@ -443,13 +483,42 @@ impl Renderer {
             bind_group,
             shadow_bind_group,
             shadow_view,
-            instances,
-            instance_capacity,
+            objects_layout,
+            objects,
+            objects_group,
+            object_batches: 1,
             meshes: HashMap::new(),
+            geometry: None,
             targets: None,
             scratch: Vec::new(),
-            draws: Vec::new(),
+            keys: Vec::new(),
         })
+    }
+
+    fn objects_buffer(
+        device: &wgpu::Device,
+        layout: &wgpu::BindGroupLayout,
+        batches: usize,
+    ) -> (wgpu::Buffer, wgpu::BindGroup) {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("objects"),
+            size: BATCH_BYTES * batches as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("objects"),
+            layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(BATCH_BYTES),
+                }),
+            }],
+        });
+        (buffer, group)
     }
 
     /// The adapter in use.
@@ -489,7 +558,12 @@ impl Renderer {
         };
         let msaa = self.config.msaa;
         let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
-        let resolve_texture = texture("resolved colour", 1, COLOR_FORMAT, attach | wgpu::TextureUsages::COPY_SRC);
+        let resolve_texture = texture(
+            "resolved colour",
+            1,
+            COLOR_FORMAT,
+            attach | wgpu::TextureUsages::COPY_SRC,
+        );
         let (color, resolve) = if msaa > 1 {
             let c = texture("msaa colour", msaa, COLOR_FORMAT, attach);
             (
@@ -500,7 +574,8 @@ impl Renderer {
             (resolve_texture.create_view(&Default::default()), None)
         };
         let depth = texture("depth", msaa, DEPTH_FORMAT, attach).create_view(&Default::default());
-        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: u64::from(padded_row) * u64::from(height),
@@ -519,39 +594,16 @@ impl Renderer {
         });
     }
 
-    /// The GPU mesh of a shape, built on first use and kept for the renderer's lifetime.
-    fn mesh_for(&mut self, shape: &SharedShape) -> Option<usize> {
+    /// Queues one object: caches its shape's triangles (once per shape) and its pose and
+    /// material for this frame.
+    fn push_object(&mut self, shape: &SharedShape, pose: &Pose, material: Material) {
         let key = std::sync::Arc::as_ptr(&shape.0) as *const () as usize;
-        if self.meshes.contains_key(&key) {
-            return Some(key);
-        }
-        let (v, i) = mesh::triangles(shape.as_ref())?;
-        let vertices = mesh::flat_vertices(&v, &i, &Pose::IDENTITY);
-        if vertices.is_empty() {
-            return None;
-        }
-        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("mesh"),
-            size: std::mem::size_of_val(vertices.as_slice()) as u64,
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
+        self.meshes.entry(key).or_insert_with(|| CpuMesh {
+            _shape: shape.clone(),
+            vertices: mesh::triangles(shape.as_ref())
+                .map(|(v, i)| mesh::flat_vertices(&v, &i, &Pose::IDENTITY))
+                .unwrap_or_default(),
         });
-        self.queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&vertices));
-        self.meshes.insert(
-            key,
-            GpuMesh {
-                _shape: shape.clone(),
-                vertices: buffer,
-                count: vertices.len() as u32,
-            },
-        );
-        Some(key)
-    }
-
-    fn push_instance(&mut self, shape: &SharedShape, pose: &Pose, material: Material) {
-        let Some(mesh) = self.mesh_for(shape) else {
-            return;
-        };
         let model = Mat4::from_rotation_translation(pose.rotation, pose.translation);
         let pattern = match material.pattern {
             Pattern::Solid => [0.0, 0.0, 0.0, 0.0],
@@ -559,12 +611,61 @@ impl Renderer {
             Pattern::Stripes { period, contrast } => [2.0, period / 2.0, contrast, 0.0],
         };
         let c = material.color;
-        self.scratch.push(Instance {
+        self.scratch.push(Object {
             model: model.to_cols_array_2d(),
             color: [c[0], c[1], c[2], 1.0],
             pattern,
         });
-        self.draws.push((mesh, self.scratch.len() as u32 - 1));
+        self.keys.push(key);
+    }
+
+    /// Rebuilds the static vertex buffer if the drawn shapes changed since the last frame,
+    /// and grows the object buffer if needed.
+    fn ensure_geometry(&mut self) {
+        if self
+            .geometry
+            .as_ref()
+            .is_some_and(|g| g.shapes == self.keys)
+        {
+            return;
+        }
+        let mut vertices = Vec::new();
+        let mut batches = Vec::new();
+        for chunk in self.keys.chunks(BATCH) {
+            let start = vertices.len() as u32;
+            for (i, key) in chunk.iter().enumerate() {
+                let object = i as u32;
+                vertices.extend(
+                    self.meshes[key]
+                        .vertices
+                        .iter()
+                        .map(|v| mesh::Vertex { object, ..*v }),
+                );
+            }
+            batches.push(start..vertices.len() as u32);
+        }
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("scene vertices"),
+            size: (std::mem::size_of::<mesh::Vertex>() * vertices.len().max(1)) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        if !vertices.is_empty() {
+            self.queue
+                .write_buffer(&buffer, 0, bytemuck::cast_slice(&vertices));
+        }
+        if batches.len() > self.object_batches {
+            let (buffer, group) =
+                Self::objects_buffer(&self.device, &self.objects_layout, batches.len());
+            self.objects = buffer;
+            self.objects_group = group;
+            self.object_batches = batches.len();
+        }
+        self.geometry = Some(Geometry {
+            shapes: self.keys.clone(),
+            vertices: buffer,
+            batches,
+        });
     }
 
     fn light_view_proj(&self) -> (Mat4, Vec3) {
@@ -572,7 +673,11 @@ impl Renderer {
         let dir = Vec3::from(c.light_dir).normalize_or(Vec3::NEG_Z);
         let center = Vec3::from(c.shadow_center);
         let eye = center - dir * 3.0;
-        let up = if dir.cross(Vec3::Z).length() < 1e-3 { Vec3::Y } else { Vec3::Z };
+        let up = if dir.cross(Vec3::Z).length() < 1e-3 {
+            Vec3::Y
+        } else {
+            Vec3::Z
+        };
         let view = look_at_mat4(eye, center, up);
         let e = c.shadow_extent;
         let proj = orthographic(-e, e, -e, e, 0.01, 6.0);
@@ -584,10 +689,10 @@ impl Renderer {
         camera.validate()?;
         self.ensure_targets(camera.width, camera.height);
 
-        // Instances: every visible collider in the collider set's (deterministic) order,
+        // Objects: every visible collider in the collider set's (deterministic) order,
         // then the visual attachments in insertion order.
         self.scratch.clear();
-        self.draws.clear();
+        self.keys.clear();
         let physics = world.physics();
         let visuals = world.visuals();
         for (handle, collider) in physics.colliders.iter() {
@@ -595,28 +700,21 @@ impl Renderer {
                 continue;
             }
             let shape = collider.shared_shape().clone();
-            self.push_instance(&shape, collider.position(), visuals.material(handle));
+            self.push_object(&shape, collider.position(), visuals.material(handle));
         }
         for a in visuals.attachments() {
             let Some(body) = physics.bodies.get(a.body) else {
                 continue;
             };
             let pose = body.position() * a.local_pose;
-            self.push_instance(&a.shape, &pose, a.material);
+            self.push_object(&a.shape, &pose, a.material);
         }
-        if self.scratch.len() > self.instance_capacity {
-            self.instance_capacity = self.scratch.len().next_power_of_two();
-            self.instances = self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("instances"),
-                size: (self.instance_capacity * std::mem::size_of::<Instance>()) as u64,
-                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-        }
-        if !self.scratch.is_empty() {
-            self.queue
-                .write_buffer(&self.instances, 0, bytemuck::cast_slice(&self.scratch));
-        }
+        self.ensure_geometry();
+        // Objects padded to whole batches: batch k sits at k × BATCH_BYTES.
+        let padded = self.scratch.len().div_ceil(BATCH).max(1) * BATCH;
+        self.scratch.resize(padded, Object::zeroed());
+        self.queue
+            .write_buffer(&self.objects, 0, bytemuck::cast_slice(&self.scratch));
         let (light_vp, dir) = self.light_view_proj();
         let globals = Globals {
             view_proj: camera.view_proj().to_cols_array_2d(),
@@ -627,12 +725,15 @@ impl Renderer {
         self.queue
             .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
 
-        let Some(targets) = self.targets.as_ref() else {
+        let (Some(targets), Some(geometry)) = (self.targets.as_ref(), self.geometry.as_ref())
+        else {
             return Err(RenderError::Readback("no render targets".into()));
         };
         let mut encoder = self
             .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("shadow pass"),
@@ -651,12 +752,7 @@ impl Renderer {
             });
             pass.set_pipeline(&self.shadow_pipeline);
             pass.set_bind_group(0, &self.shadow_bind_group, &[]);
-            pass.set_vertex_buffer(1, self.instances.slice(..));
-            for &(mesh, instance) in &self.draws {
-                let m = &self.meshes[&mesh];
-                pass.set_vertex_buffer(0, m.vertices.slice(..));
-                pass.draw(0..m.count, instance..instance + 1);
-            }
+            draw_batches(&mut pass, geometry, &self.objects_group);
         }
         {
             let [r, g, b] = self.config.background;
@@ -685,12 +781,7 @@ impl Renderer {
             });
             pass.set_pipeline(&self.scene_pipeline);
             pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.set_vertex_buffer(1, self.instances.slice(..));
-            for &(mesh, instance) in &self.draws {
-                let m = &self.meshes[&mesh];
-                pass.set_vertex_buffer(0, m.vertices.slice(..));
-                pass.draw(0..m.count, instance..instance + 1);
-            }
+            draw_batches(&mut pass, geometry, &self.objects_group);
         }
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {

@@ -14,7 +14,11 @@ pub struct Frame {
 
 impl Frame {
     pub(crate) fn new(width: u32, height: u32, data: Vec<u8>) -> Self {
-        Self { width, height, data }
+        Self {
+            width,
+            height,
+            data,
+        }
     }
 
     /// Width in pixels.
@@ -61,13 +65,18 @@ pub fn save_png(image: &RgbImage, path: impl AsRef<Path>) -> Result<(), RenderEr
 }
 
 /// Writes frames as an animated GIF, `delay_ms` per frame, looping forever.
-pub fn save_gif(frames: &[RgbImage], delay_ms: u32, path: impl AsRef<Path>) -> Result<(), RenderError> {
+pub fn save_gif(
+    frames: &[RgbImage],
+    delay_ms: u32,
+    path: impl AsRef<Path>,
+) -> Result<(), RenderError> {
     let path = path.as_ref();
     if frames.is_empty() {
         return Err(write_error(path, "no frames to write"));
     }
     let file = std::fs::File::create(path).map_err(|e| write_error(path, e))?;
-    let mut encoder = image::codecs::gif::GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
+    let mut encoder =
+        image::codecs::gif::GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
     encoder
         .set_repeat(image::codecs::gif::Repeat::Infinite)
         .map_err(|e| write_error(path, e))?;
@@ -76,5 +85,7 @@ pub fn save_gif(frames: &[RgbImage], delay_ms: u32, path: impl AsRef<Path>) -> R
         let rgba: RgbaImage = image::DynamicImage::ImageRgb8(f.clone()).to_rgba8();
         image::Frame::from_parts(rgba, 0, 0, delay)
     });
-    encoder.encode_frames(frames).map_err(|e| write_error(path, e))
+    encoder
+        .encode_frames(frames)
+        .map_err(|e| write_error(path, e))
 }

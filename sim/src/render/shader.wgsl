@@ -14,16 +14,27 @@ struct Globals {
 @group(0) @binding(1) var shadow_map: texture_depth_2d;
 @group(0) @binding(2) var shadow_sampler: sampler_comparison;
 
+// One drawn object: its pose, colour and pattern. Vertices carry the index of their object
+// within the current batch, so a whole batch is one draw call.
+struct Object {
+    model: mat4x4<f32>,
+    color: vec4<f32>,
+    // x: pattern (0 solid, 1 checker, 2 stripes); y: size (m); z: contrast
+    pattern: vec4<f32>,
+};
+
+const BATCH: u32 = 128u;
+
+struct Objects {
+    items: array<Object, BATCH>,
+};
+
+@group(1) @binding(0) var<uniform> objects: Objects;
+
 struct VertexIn {
     @location(0) position: vec3<f32>,
     @location(1) normal: vec3<f32>,
-    @location(2) m0: vec4<f32>,
-    @location(3) m1: vec4<f32>,
-    @location(4) m2: vec4<f32>,
-    @location(5) m3: vec4<f32>,
-    @location(6) color: vec4<f32>,
-    // x: pattern (0 solid, 1 checker, 2 stripes); y: size (m); z: contrast
-    @location(7) pattern: vec4<f32>,
+    @location(2) object: u32,
 };
 
 struct VertexOut {
@@ -37,22 +48,22 @@ struct VertexOut {
 
 @vertex
 fn vs_main(v: VertexIn) -> VertexOut {
-    let model = mat4x4<f32>(v.m0, v.m1, v.m2, v.m3);
-    let world = model * vec4<f32>(v.position, 1.0);
+    let o = objects.items[v.object];
+    let world = o.model * vec4<f32>(v.position, 1.0);
     var out: VertexOut;
     out.clip = globals.view_proj * world;
-    out.normal = (model * vec4<f32>(v.normal, 0.0)).xyz;
+    out.normal = (o.model * vec4<f32>(v.normal, 0.0)).xyz;
     out.local = v.position;
     out.light_clip = globals.light_view_proj * world;
-    out.color = v.color;
-    out.pattern = v.pattern;
+    out.color = o.color;
+    out.pattern = o.pattern;
     return out;
 }
 
 @vertex
 fn vs_shadow(v: VertexIn) -> @builtin(position) vec4<f32> {
-    let model = mat4x4<f32>(v.m0, v.m1, v.m2, v.m3);
-    return globals.light_view_proj * model * vec4<f32>(v.position, 1.0);
+    let o = objects.items[v.object];
+    return globals.light_view_proj * o.model * vec4<f32>(v.position, 1.0);
 }
 
 fn lit_fraction(light_clip: vec4<f32>) -> f32 {
