@@ -223,7 +223,14 @@ fn frames_write_png_and_gif() {
     use dpl_sim::render::{save_gif, save_png};
     let mut r = renderer();
     let dir = tempfile::tempdir().unwrap();
-    let cam = Camera::new([1.0, 0.3, 0.8], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 45.0, 48, 32);
+    let cam = Camera::new(
+        [1.0, 0.3, 0.8],
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0],
+        45.0,
+        48,
+        32,
+    );
     let mut images = Vec::new();
     for k in 0..3 {
         let world = cube_world([0.05 * f64::from(k), 0.0, 0.0], 0.05);
@@ -238,7 +245,10 @@ fn frames_write_png_and_gif() {
     assert_eq!(image::open(&png).unwrap().to_rgb8(), images[0]);
     let gif = dir.path().join("a.gif");
     save_gif(&images, 100, &gif).unwrap();
-    let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(std::fs::File::open(&gif).unwrap())).unwrap();
+    let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+        std::fs::File::open(&gif).unwrap(),
+    ))
+    .unwrap();
     use image::AnimationDecoder;
     assert_eq!(decoder.into_frames().count(), 3);
     let err = save_png(&images[0], dir.path().join("missing/dir/a.png")).unwrap_err();
