@@ -28,6 +28,8 @@ pub struct InsertOptions {
     pub friction: f64,
     /// Apply `<dynamics damping friction>` of the URDF to the joints (rapier3d-urdf ignores it).
     pub apply_urdf_dynamics: bool,
+    /// Fix the root link to the world (robots, furniture); `false` for free objects.
+    pub fixed_base: bool,
 }
 
 impl Default for InsertOptions {
@@ -37,6 +39,7 @@ impl Default for InsertOptions {
             self_collision: SelfCollision::AdjacentOff,
             friction: 1.0,
             apply_urdf_dynamics: true,
+            fixed_base: true,
         }
     }
 }
@@ -171,7 +174,8 @@ impl RobotHandle {
 }
 
 impl UrdfModel {
-    /// Inserts the robot into `world` as a fixed-base multibody and returns its handles.
+    /// Inserts the robot into `world` as a multibody (fixed base unless
+    /// [`InsertOptions::fixed_base`] is off) and returns its handles.
     ///
     /// Mesh colliders become convex hulls (robust for any third-party mesh; the triangle
     /// mesh is kept as the visual). A mesh that exists but cannot be parsed is an error,
@@ -186,7 +190,7 @@ impl UrdfModel {
             create_colliders_from_visual_shapes: false,
             apply_imported_mass_props: true,
             enable_joint_collisions: false,
-            make_roots_fixed: true,
+            make_roots_fixed: options.fixed_base,
             trimesh_flags: TriMeshFlags::MERGE_DUPLICATE_VERTICES
                 | TriMeshFlags::DELETE_DEGENERATE_TRIANGLES,
             mesh_converter: Some(MeshConverter::ConvexHull),

@@ -118,6 +118,13 @@ impl Visuals {
         self.attachments.push(attachment);
     }
 
+    /// Sets the material of every attachment of `body` (e.g. a pattern on a URDF prop).
+    pub fn set_body_material(&mut self, body: RigidBodyHandle, material: Material) {
+        for a in self.attachments.iter_mut().filter(|a| a.body == body) {
+            a.material = material;
+        }
+    }
+
     /// The visual attachments, in insertion order.
     pub fn attachments(&self) -> &[Attachment] {
         &self.attachments

@@ -1,6 +1,7 @@
 //! Argument parsing and dispatch.
 
 mod bench;
+mod demos;
 mod render;
 mod robot;
 
@@ -22,7 +23,9 @@ enum Command {
         #[command(subcommand)]
         command: robot::RobotCommand,
     },
-    /// Render one camera frame of the Panda on its table to a PNG.
+    /// Generate scripted demonstrations as a dataset, or check the demonstrator (`demos check`).
+    Demos(demos::DemosArgs),
+    /// Render one camera frame of a task scene (or the Panda on its table) to a PNG.
     Render(render::RenderArgs),
     /// Benchmarks (speed figures; tests never time anything).
     Bench {
@@ -35,6 +38,7 @@ enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Robot { command } => robot::run(command),
+        Command::Demos(args) => demos::run(args),
         Command::Render(args) => render::run(args),
         Command::Bench { command } => bench::run(command),
     }

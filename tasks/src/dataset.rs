@@ -1,0 +1,464 @@
+//! On-disk datasets of demonstrations, readable by numpy and by eipl users.
+//!
+//! ```text
+//! DIR/manifest.json                 task, seed, rates, generator, splits
+//! DIR/{train,validation}/
+//!     images.npy    u8  [N, T, H, W, 3]   task camera at the model rate (10 Hz)
+//!     joints.npy    f32 [N, T, 8]          measured joints + gripper width
+//!     commands.npy  f32 [N, T, 8]          commanded joints + width
+//!     torques.npy   f32 [N, T, 8]          joint torques + grip force
+//!     tcp.npy       f32 [N, T, 7]          TCP x y z qw qx qy qz
+//!     props.npy     f32 [N, T, P]          prop state (object pose / drawer travel / door angle)
+//!     *_50hz.npy                           the same low-dimensional arrays at the sensor rate
+//!     manifest.json                        lengths, placements, seeds, success, bounds
+//! ```
+//!
+//! Sequences are padded to the longest with their last sample; the true lengths are in the
+//! split manifest. A dataset is written into a temporary sibling directory and renamed into
+//! place, so an interrupted run never leaves a half dataset under the final name.
+
+use crate::npy::{self, Dtype, NpyError};
+use crate::{Placement, Recording, Split};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Version of the generator written into manifests.
+pub const GENERATOR: &str = concat!("dpl-testbed ", env!("CARGO_PKG_VERSION"));
+
+/// Errors of datasets.
+#[derive(Debug, Error)]
+pub enum DatasetError {
+    /// NPY failure.
+    #[error(transparent)]
+    Npy(#[from] NpyError),
+    /// I/O failure.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A manifest that does not parse.
+    #[error("{path}: invalid manifest: {message}")]
+    Manifest {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// The output exists already.
+    #[error("{0} exists already; remove it or pass --force to replace it")]
+    Exists(PathBuf),
+    /// An array with a wrong dtype or shape, or inconsistent with the others.
+    #[error("{path}: {problem}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        problem: String,
+    },
+    /// No demonstrations to write.
+    #[error("no demonstrations to write for split `{0}`")]
+    Empty(String),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
+    move |source| DatasetError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// One demonstration to store.
+#[derive(Debug, Clone)]
+pub struct Demo {
+    /// Where the props were.
+    pub placement: Placement,
+    /// The seed that scripted it.
+    pub seed: u64,
+    /// Whether the task succeeded.
+    pub success: bool,
+    /// The recording at the sensor rate.
+    pub recording: Recording,
+}
+
+/// Per-dimension bounds of a modality.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Bounds {
+    /// Minimum per dimension.
+    pub min: Vec<f32>,
+    /// Maximum per dimension.
+    pub max: Vec<f32>,
+}
+
+/// The manifest of one split.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SplitManifest {
+    /// `train` or `validation`.
+    pub split: Split,
+    /// Number of sequences.
+    pub sequences: usize,
+    /// Padded length at the model rate.
+    pub steps: usize,
+    /// True lengths at the model rate.
+    pub lengths: Vec<usize>,
+    /// Padded length at the sensor rate.
+    pub steps_50hz: usize,
+    /// True lengths at the sensor rate.
+    pub lengths_50hz: Vec<usize>,
+    /// Placement of each sequence.
+    pub placements: Vec<Placement>,
+    /// Seed of each sequence.
+    pub seeds: Vec<u64>,
+    /// Success of each sequence.
+    pub success: Vec<bool>,
+    /// Image side (pixels).
+    pub image_size: u32,
+    /// Bounds of the measured joints.
+    pub joint_bounds: Bounds,
+    /// Bounds of the commanded joints.
+    pub command_bounds: Bounds,
+    /// Bounds of the torques.
+    pub torque_bounds: Bounds,
+    /// Names of the prop-state values.
+    pub prop_names: Vec<String>,
+}
+
+/// The top-level manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Task name.
+    pub task: String,
+    /// Generation seed.
+    pub seed: u64,
+    /// Sensor rate (Hz).
+    pub sensor_hz: f64,
+    /// Model rate (Hz).
+    pub model_hz: f64,
+    /// Number of attention points the task uses.
+    pub attention_points: usize,
+    /// Generator version.
+    pub generator: String,
+    /// Split names present.
+    pub splits: Vec<String>,
+}
+
+fn bounds(rows: impl Iterator<Item = [f32; 8]>) -> Bounds {
+    let mut min = [f32::INFINITY; 8];
+    let mut max = [f32::NEG_INFINITY; 8];
+    for r in rows {
+        for k in 0..8 {
+            min[k] = min[k].min(r[k]);
+            max[k] = max[k].max(r[k]);
+        }
+    }
+    Bounds {
+        min: min.to_vec(),
+        max: max.to_vec(),
+    }
+}
+
+/// Pads each sequence to `steps` with its last element and flattens.
+fn padded<const D: usize>(seqs: &[&Vec<[f32; D]>], steps: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(seqs.len() * steps * D);
+    for s in seqs {
+        for t in 0..steps {
+            let row = s.get(t).or(s.last()).copied().unwrap_or([0.0; D]);
+            out.extend_from_slice(&row);
+        }
+    }
+    out
+}
+
+fn padded_props(seqs: &[&Vec<Vec<f32>>], steps: usize, width: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(seqs.len() * steps * width);
+    for s in seqs {
+        for t in 0..steps {
+            let row = s.get(t).or(s.last());
+            for k in 0..width {
+                out.push(row.and_then(|r| r.get(k)).copied().unwrap_or(0.0));
+            }
+        }
+    }
+    out
+}
+
+fn write_split(
+    dir: &Path,
+    split: Split,
+    demos: &[&Demo],
+    factor: usize,
+    prop_names: &[String],
+) -> Result<(), DatasetError> {
+    let name = split_name(split);
+    if demos.is_empty() {
+        return Err(DatasetError::Empty(name.into()));
+    }
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let low: Vec<Recording> = demos
+        .iter()
+        .map(|d| d.recording.downsample(factor))
+        .collect();
+    let steps = low.iter().map(Recording::len).max().unwrap_or(0);
+    let steps50 = demos.iter().map(|d| d.recording.len()).max().unwrap_or(0);
+    let size = low.iter().map(|r| r.image_size).max().unwrap_or(0) as usize;
+    let n = demos.len();
+    // Images at the model rate, padded with the last frame.
+    let frame = size * size * 3;
+    let mut images = Vec::with_capacity(n * steps * frame);
+    for r in &low {
+        for t in 0..steps {
+            let i = t.min(r.len().saturating_sub(1));
+            match r.images.get(i * frame..(i + 1) * frame) {
+                Some(f) => images.extend_from_slice(f),
+                None => images.extend(std::iter::repeat_n(0u8, frame)),
+            }
+        }
+    }
+    npy::write(
+        &dir.join("images.npy"),
+        Dtype::U8,
+        &[n, steps, size, size, 3],
+        &images,
+    )?;
+    let p = prop_names.len();
+    for (rate, recs, t) in [
+        ("", low.iter().collect::<Vec<_>>(), steps),
+        (
+            "_50hz",
+            demos.iter().map(|d| &d.recording).collect(),
+            steps50,
+        ),
+    ] {
+        let j: Vec<_> = recs.iter().map(|r| &r.joints).collect();
+        let c: Vec<_> = recs.iter().map(|r| &r.commands).collect();
+        let q: Vec<_> = recs.iter().map(|r| &r.torques).collect();
+        let tcp: Vec<_> = recs.iter().map(|r| &r.tcp).collect();
+        let props: Vec<_> = recs.iter().map(|r| &r.props).collect();
+        npy::write_f32(
+            &dir.join(format!("joints{rate}.npy")),
+            &[n, t, 8],
+            &padded(&j, t),
+        )?;
+        npy::write_f32(
+            &dir.join(format!("commands{rate}.npy")),
+            &[n, t, 8],
+            &padded(&c, t),
+        )?;
+        npy::write_f32(
+            &dir.join(format!("torques{rate}.npy")),
+            &[n, t, 8],
+            &padded(&q, t),
+        )?;
+        npy::write_f32(
+            &dir.join(format!("tcp{rate}.npy")),
+            &[n, t, 7],
+            &padded(&tcp, t),
+        )?;
+        npy::write_f32(
+            &dir.join(format!("props{rate}.npy")),
+            &[n, t, p],
+            &padded_props(&props, t, p),
+        )?;
+    }
+    let all = || demos.iter().map(|d| &d.recording);
+    let manifest = SplitManifest {
+        split,
+        sequences: n,
+        steps,
+        lengths: low.iter().map(Recording::len).collect(),
+        steps_50hz: steps50,
+        lengths_50hz: all().map(Recording::len).collect(),
+        placements: demos.iter().map(|d| d.placement).collect(),
+        seeds: demos.iter().map(|d| d.seed).collect(),
+        success: demos.iter().map(|d| d.success).collect(),
+        image_size: size as u32,
+        joint_bounds: bounds(all().flat_map(|r| r.joints.iter().copied())),
+        command_bounds: bounds(all().flat_map(|r| r.commands.iter().copied())),
+        torque_bounds: bounds(all().flat_map(|r| r.torques.iter().copied())),
+        prop_names: prop_names.to_vec(),
+    };
+    write_json(&dir.join("manifest.json"), &manifest)
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DatasetError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| DatasetError::Manifest {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    std::fs::write(path, text + "\n").map_err(io(path))
+}
+
+/// Name of a split's directory.
+pub fn split_name(split: Split) -> &'static str {
+    match split {
+        Split::Train => "train",
+        Split::Validation => "validation",
+        Split::Evaluation => "evaluation",
+    }
+}
+
+/// Writes demonstrations as a dataset at `out`, atomically. Demonstrations go to the split
+/// of their placement. With `force` an existing `out` is replaced, otherwise it is an error
+/// and nothing is touched.
+pub fn write_dataset(
+    out: &Path,
+    manifest: &Manifest,
+    demos: &[Demo],
+    prop_names: &[String],
+    force: bool,
+) -> Result<(), DatasetError> {
+    if out.exists() && !force {
+        return Err(DatasetError::Exists(out.to_path_buf()));
+    }
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(io(parent))?;
+    let file_name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "dataset".into());
+    let tmp = parent.join(format!(".{file_name}.tmp-{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    }
+    let factor = (manifest.sensor_hz / manifest.model_hz).round().max(1.0) as usize;
+    let result = (|| {
+        for split in [Split::Train, Split::Validation] {
+            let chosen: Vec<&Demo> = demos
+                .iter()
+                .filter(|d| d.placement.split == split)
+                .collect();
+            if chosen.is_empty() {
+                continue;
+            }
+            write_split(
+                &tmp.join(split_name(split)),
+                split,
+                &chosen,
+                factor,
+                prop_names,
+            )?;
+        }
+        write_json(&tmp.join("manifest.json"), manifest)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    if out.exists() {
+        let old = parent.join(format!(".{file_name}.old-{}", std::process::id()));
+        std::fs::rename(out, &old).map_err(io(out))?;
+        std::fs::rename(&tmp, out).map_err(io(out))?;
+        std::fs::remove_dir_all(&old).map_err(io(&old))?;
+    } else {
+        std::fs::rename(&tmp, out).map_err(io(out))?;
+    }
+    Ok(())
+}
+
+/// One split read back and validated.
+#[derive(Debug, Clone)]
+pub struct SplitData {
+    /// Its manifest.
+    pub manifest: SplitManifest,
+    /// `[N, T, H, W, 3]` images.
+    pub images: Vec<u8>,
+    /// `[N, T, 8]` measured joints.
+    pub joints: Vec<f32>,
+    /// `[N, T, 8]` commands.
+    pub commands: Vec<f32>,
+    /// `[N, T, 8]` torques.
+    pub torques: Vec<f32>,
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, DatasetError> {
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// Reads the top-level manifest of a dataset.
+pub fn read_manifest(dir: &Path) -> Result<Manifest, DatasetError> {
+    read_json(&dir.join("manifest.json"))
+}
+
+/// Reads and validates one split: dtypes, shapes agreeing with each other and with the
+/// manifest, lengths within the padded length, finite values.
+pub fn read_split(dir: &Path, split: Split) -> Result<SplitData, DatasetError> {
+    let dir = dir.join(split_name(split));
+    let manifest: SplitManifest = read_json(&dir.join("manifest.json"))?;
+    let (n, t) = (manifest.sequences, manifest.steps);
+    let s = manifest.image_size as usize;
+    let invalid = |file: &str, problem: String| DatasetError::Invalid {
+        path: dir.join(file),
+        problem,
+    };
+    let load = |file: &str, dtype: Dtype, shape: &[usize]| -> Result<Vec<u8>, DatasetError> {
+        let a = npy::read(&dir.join(file))?;
+        if a.dtype != dtype {
+            return Err(invalid(
+                file,
+                format!("dtype {:?}, expected {dtype:?}", a.dtype),
+            ));
+        }
+        if a.shape != shape {
+            return Err(invalid(
+                file,
+                format!(
+                    "shape {:?} does not match the manifest's {shape:?} (N = {n} sequences, T = {t} steps)",
+                    a.shape
+                ),
+            ));
+        }
+        Ok(a.data)
+    };
+    let floats = |file: &str, dims: usize| -> Result<Vec<f32>, DatasetError> {
+        let bytes = load(file, Dtype::F32, &[n, t, dims])?;
+        let v: Vec<f32> = bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(invalid(
+                file,
+                format!(
+                    "non-finite value {} at sequence {}, step {}, dimension {}",
+                    v[i],
+                    i / (t * dims),
+                    (i / dims) % t,
+                    i % dims
+                ),
+            ));
+        }
+        Ok(v)
+    };
+    if manifest.lengths.len() != n || manifest.lengths.iter().any(|&l| l == 0 || l > t) {
+        return Err(invalid(
+            "manifest.json",
+            format!(
+                "lengths {:?} must be {n} values in 1..={t}",
+                manifest.lengths
+            ),
+        ));
+    }
+    let images = load("images.npy", Dtype::U8, &[n, t, s, s, 3])?;
+    let joints = floats("joints.npy", 8)?;
+    let commands = floats("commands.npy", 8)?;
+    let torques = floats("torques.npy", 8)?;
+    floats("tcp.npy", 7)?;
+    floats("props.npy", manifest.prop_names.len())?;
+    Ok(SplitData {
+        manifest,
+        images,
+        joints,
+        commands,
+        torques,
+    })
+}

@@ -1,0 +1,154 @@
+//! Door opening: grasp the door's bar handle from above and swing the door open about its
+//! hinge.
+
+use crate::script::{Script, Segment, down_pose};
+use crate::task::{Props, Task, TaskScene, embedded_model, yawed};
+use crate::{Placement, TaskError};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+/// The door URDF shipped in `assets/props/`.
+pub const DOOR_URDF: &str = include_str!("../../../assets/props/door.urdf");
+
+/// Centre of the placement square: the closed door's front face (m, base frame).
+pub const CENTER: [f64; 2] = [0.62, -0.12];
+/// The hinge in the door frame.
+pub const HINGE: [f64; 3] = [0.0, 0.15, 0.01];
+/// The handle bar in the door panel's frame (at the hinge).
+pub const HANDLE: [f64; 3] = [0.07, -0.24, 0.21];
+/// Angle the demonstrator swings the door to (rad).
+pub const SWING: f64 = 0.8;
+/// Angle that counts as open (rad).
+pub const OPEN_SUCCESS: f64 = 0.5;
+
+/// The door-opening task (paper Fig. 3(c)).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Door;
+
+impl Door {
+    /// World pose of the handle bar for a door angle (rad), given the door frame.
+    pub fn handle_at(frame: &Isometry3<f64>, angle: f64) -> Point3<f64> {
+        let hinge = Isometry3::from_parts(
+            Translation3::from(Vector3::from(HINGE)),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle),
+        );
+        frame * hinge * Point3::from(Vector3::from(HANDLE))
+    }
+}
+
+impl Task for Door {
+    fn name(&self) -> &'static str {
+        "door"
+    }
+
+    fn side(&self) -> f64 {
+        0.05
+    }
+
+    fn attention_points(&self) -> usize {
+        4
+    }
+
+    fn time_limit(&self) -> f64 {
+        12.0
+    }
+
+    fn prop_state_names(&self) -> &'static [&'static str] {
+        &["angle"]
+    }
+
+    fn build(&self, placement: &Placement, seed: u64) -> Result<TaskScene, TaskError> {
+        let (mut world, panda) = TaskScene::base(seed)?;
+        let frame = yawed(
+            CENTER[0] + placement.dx,
+            CENTER[1] + placement.dy,
+            0.0,
+            std::f64::consts::PI,
+        );
+        let model = embedded_model("door.urdf", DOOR_URDF)?;
+        let robot = TaskScene::insert_prop(&mut world, &model, frame, true)?;
+        let joint = robot.joint("door_hinge").cloned();
+        Ok(TaskScene {
+            world,
+            panda,
+            props: Props {
+                robot,
+                object: None,
+                joint,
+                frame,
+            },
+            placement: *placement,
+        })
+    }
+
+    fn script(&self, scene: &TaskScene, rng: &mut ChaCha8Rng) -> Result<Script, TaskError> {
+        let frame = scene.props.frame;
+        let mut jitter = |mm: f64| rng.random_range(-mm..=mm) * 1e-3;
+        let out = frame.rotation * Vector3::x();
+        let base_yaw = std::f64::consts::FRAC_PI_2 + out.y.atan2(out.x) + std::f64::consts::PI;
+        let yaw0 = base_yaw + jitter(30.0);
+        let offset = Vector3::new(jitter(2.0), jitter(3.0), jitter(2.0));
+        let grasp = Door::handle_at(&frame, 0.0).coords + offset;
+        let above = grasp + Vector3::new(0.0, 0.0, 0.1);
+        let swing = SWING + jitter(40.0);
+        let arc: Vec<Isometry3<f64>> = (1..=12)
+            .map(|k| {
+                let a = swing * f64::from(k) / 12.0;
+                down_pose(Door::handle_at(&frame, a).coords + offset, yaw0 + a)
+            })
+            .collect();
+        let end = arc.last().map_or(grasp, |p| p.translation.vector);
+        let retreat = end + Vector3::new(0.0, 0.0, 0.1);
+        let mut dur = |base: f64| base * rng.random_range(0.8..=1.2);
+        Ok(Script {
+            q0: dpl_robots::panda::READY,
+            width0: dpl_robots::panda::MAX_WIDTH,
+            segments: vec![
+                Segment::Path {
+                    name: "approach".into(),
+                    poses: vec![down_pose(above, yaw0)],
+                    duration: dur(1.6),
+                },
+                Segment::Pause { duration: dur(0.2) },
+                Segment::Path {
+                    name: "pre-grasp".into(),
+                    poses: vec![down_pose(grasp, yaw0)],
+                    duration: dur(1.0),
+                },
+                Segment::Gripper {
+                    width: 0.0,
+                    duration: dur(0.5),
+                },
+                Segment::Pause { duration: dur(0.2) },
+                Segment::Path {
+                    name: "swing".into(),
+                    poses: arc,
+                    duration: dur(3.0),
+                },
+                Segment::Gripper {
+                    width: dpl_robots::panda::MAX_WIDTH,
+                    duration: dur(0.5),
+                },
+                Segment::Path {
+                    name: "retreat".into(),
+                    poses: vec![down_pose(retreat, yaw0 + swing)],
+                    duration: dur(0.8),
+                },
+            ],
+        })
+    }
+
+    fn prop_state(&self, scene: &TaskScene) -> Vec<f64> {
+        vec![scene.joint_position()]
+    }
+
+    fn progress(&self, scene: &TaskScene) -> f64 {
+        scene.joint_position()
+    }
+
+    /// Swung open at least [`OPEN_SUCCESS`].
+    fn success(&self, scene: &TaskScene) -> bool {
+        self.progress(scene) >= OPEN_SUCCESS
+    }
+}

@@ -1,0 +1,219 @@
+//! Running a scripted demonstration through the physics, and recording it at the sensor
+//! rate: the task-camera image, the Panda's three joint modalities, the TCP pose and the
+//! prop state, all sampled at the same instants.
+
+use crate::{Placement, Task, TaskError, TaskScene, Trajectory};
+use dpl_robots::panda;
+use dpl_sim::render::Renderer;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// One demonstration recorded at the sensor rate (50 Hz by default).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Recording {
+    /// Sample period (s).
+    pub dt: f64,
+    /// Image side (pixels); 0 when no images were rendered.
+    pub image_size: u32,
+    /// Samples per image: images are rendered at every `image_stride`-th sample (the model
+    /// rate), starting with the first.
+    pub image_stride: usize,
+    /// Images, `[ceil(T / image_stride), H, W, 3]` u8, row-major.
+    pub images: Vec<u8>,
+    /// Measured joints (7) and gripper width, per sample.
+    pub joints: Vec<[f32; 8]>,
+    /// Commanded joints and width.
+    pub commands: Vec<[f32; 8]>,
+    /// Joint torques and grip force.
+    pub torques: Vec<[f32; 8]>,
+    /// TCP pose: x, y, z, qw, qx, qy, qz.
+    pub tcp: Vec<[f32; 7]>,
+    /// Prop state ([`Task::prop_state`]).
+    pub props: Vec<Vec<f32>>,
+}
+
+impl Recording {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Whether nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.joints.is_empty()
+    }
+
+    /// The image of sample `i`, if one was rendered there.
+    pub fn image(&self, i: usize) -> Option<&[u8]> {
+        let frame = (self.image_size as usize).pow(2) * 3;
+        if frame == 0 || self.image_stride == 0 || !i.is_multiple_of(self.image_stride) {
+            return None;
+        }
+        let k = i / self.image_stride;
+        self.images.get(k * frame..(k + 1) * frame)
+    }
+
+    /// Every `factor`-th sample (the first included): 50 Hz → 10 Hz with factor 5. Images
+    /// are kept where the kept samples have one.
+    pub fn downsample(&self, factor: usize) -> Recording {
+        let factor = factor.max(1);
+        let keep: Vec<usize> = (0..self.len()).step_by(factor).collect();
+        let pick = |v: &Vec<[f32; 8]>| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        let images: Vec<u8> = keep
+            .iter()
+            .filter_map(|&i| self.image(i))
+            .flatten()
+            .copied()
+            .collect();
+        let all_images = !images.is_empty() && keep.iter().all(|&i| self.image(i).is_some());
+        Recording {
+            dt: self.dt * factor as f64,
+            image_size: if all_images { self.image_size } else { 0 },
+            image_stride: usize::from(all_images),
+            images: if all_images { images } else { Vec::new() },
+            joints: pick(&self.joints),
+            commands: pick(&self.commands),
+            torques: pick(&self.torques),
+            tcp: keep.iter().map(|&i| self.tcp[i]).collect(),
+            props: keep.iter().map(|&i| self.props[i].clone()).collect(),
+        }
+    }
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// The task's success predicate at the end.
+    pub success: bool,
+    /// The task's progress measure at the end.
+    pub progress: f64,
+    /// Simulated duration (s).
+    pub duration: f64,
+    /// Why it failed, when it did (`blow-up`, `not achieved`).
+    pub failure: Option<String>,
+}
+
+/// Options of [`run_demo`].
+#[derive(Debug)]
+pub struct DemoOptions<'a> {
+    /// Renderer for task-camera images (`None`: no images).
+    pub renderer: Option<&'a mut Renderer>,
+    /// Image side (pixels).
+    pub image_size: u32,
+    /// Simulated time after the script ends before success is judged (s).
+    pub settle: f64,
+}
+
+impl Default for DemoOptions<'_> {
+    fn default() -> Self {
+        Self {
+            renderer: None,
+            image_size: 64,
+            settle: 0.3,
+        }
+    }
+}
+
+/// Builds the task at `placement`, scripts a demonstration from `seed`, plays it through
+/// the physics and records it at the sensor rate.
+pub fn run_demo(
+    task: &dyn Task,
+    placement: &Placement,
+    seed: u64,
+    mut options: DemoOptions<'_>,
+) -> Result<(Outcome, Recording, TaskScene), TaskError> {
+    let mut scene = task.build(placement, seed)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let script = task.script(&scene, &mut rng)?;
+    let model_tree = scene.panda.tree().clone();
+    let chain = model_tree
+        .chain_to(panda::TCP_FRAME)
+        .map_err(|source| TaskError::Unreachable {
+            task: task.name(),
+            via: "tcp chain".into(),
+            source,
+        })?;
+    let sensor_dt = scene.world.dt() * scene.world.clock().steps_per_sensor() as f64;
+    let traj: Trajectory = script.sample(task.name(), &model_tree, &chain, sensor_dt)?;
+    let end = (traj.duration() + options.settle).min(task.time_limit());
+    let camera = task.camera(options.image_size);
+    // Images at the model rate (control instants), the other modalities at the sensor rate.
+    let image_stride = scene.world.clock().sensors_per_control() as usize;
+    let mut rec = Recording {
+        dt: sensor_dt,
+        image_size: if options.renderer.is_some() {
+            options.image_size
+        } else {
+            0
+        },
+        image_stride,
+        ..Recording::default()
+    };
+    let mut failure = None;
+    let record = |scene: &TaskScene,
+                  rec: &mut Recording,
+                  renderer: &mut Option<&mut Renderer>|
+     -> Result<(), TaskError> {
+        let s = scene.panda.sensors().copied();
+        let (m, c, t) = match s {
+            Some(s) => (s.measured, s.commanded, s.torques),
+            None => (
+                scene.panda.measured(),
+                scene.panda.commanded(),
+                scene.panda.step_torques(),
+            ),
+        };
+        rec.joints.push(m.map(|v| v as f32));
+        rec.commands.push(c.map(|v| v as f32));
+        rec.torques.push(t.map(|v| v as f32));
+        let p = scene.panda.tcp_pose();
+        let (tt, q) = (p.translation.vector, p.rotation);
+        rec.tcp
+            .push([tt.x, tt.y, tt.z, q.w, q.i, q.j, q.k].map(|v| v as f32));
+        rec.props.push(
+            task.prop_state(scene)
+                .into_iter()
+                .map(|v| v as f32)
+                .collect(),
+        );
+        if let Some(r) = renderer.as_deref_mut()
+            && (rec.joints.len() - 1).is_multiple_of(rec.image_stride.max(1))
+        {
+            let frame = r.render(&scene.world, &camera)?;
+            rec.images.extend_from_slice(frame.as_raw());
+        }
+        Ok(())
+    };
+    record(&scene, &mut rec, &mut options.renderer)?;
+    while scene.world.time() < end - 1e-9 {
+        let (q, w) = traj.at(scene.world.time());
+        scene
+            .panda
+            .command_joints(&q)
+            .map_err(|source| TaskError::Unreachable {
+                task: task.name(),
+                via: "trajectory".into(),
+                source,
+            })?;
+        scene.panda.command_gripper(w)?;
+        let tick = scene.world.step_with(&mut scene.panda);
+        if tick.sensor {
+            if scene.world.find_blow_up(50.0).is_some() {
+                failure = Some("blow-up".to_string());
+                break;
+            }
+            record(&scene, &mut rec, &mut options.renderer)?;
+        }
+    }
+    let success = failure.is_none() && task.success(&scene);
+    if !success && failure.is_none() {
+        failure = Some("not achieved".to_string());
+    }
+    let outcome = Outcome {
+        success,
+        progress: task.progress(&scene),
+        duration: scene.world.time(),
+        failure,
+    };
+    Ok((outcome, rec, scene))
+}

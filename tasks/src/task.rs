@@ -1,0 +1,182 @@
+//! The [`Task`] trait, the scene every task builds on, and the task registry.
+
+use crate::{Placement, PlacementSet, Script, TaskError};
+use dpl_robots::panda::{self, Panda, PandaConfig};
+use dpl_robots::{InsertOptions, JointHandle, PackagePath, RobotHandle, UrdfModel, from_pose};
+use dpl_sim::rapier3d::prelude::RigidBodyHandle;
+use dpl_sim::render::Camera;
+use dpl_sim::{Material, Pattern, World, WorldBuilder};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+
+/// The table URDF shipped in `assets/props/`.
+pub const TABLE_URDF: &str = include_str!("../../assets/props/table.urdf");
+
+/// The table's material: light wood with a faint checker so depth and motion read.
+pub const TABLE_MATERIAL: Material =
+    Material::solid(0.52, 0.38, 0.24).with_pattern(Pattern::Checker {
+        cell: 0.1,
+        contrast: 0.18,
+    });
+
+/// Loads an embedded prop URDF (`name` labels it in errors).
+pub fn embedded_model(name: &str, xml: &str) -> Result<UrdfModel, TaskError> {
+    Ok(UrdfModel::from_str_at(
+        xml,
+        Path::new(&format!("assets/props/{name} (embedded)")),
+        Path::new("."),
+        &PackagePath::default(),
+    )?)
+}
+
+/// A task's props in the world.
+#[derive(Debug, Clone)]
+pub struct Props {
+    /// The prop as inserted (object, cabinet, door).
+    pub robot: RobotHandle,
+    /// The free object (picking).
+    pub object: Option<RigidBodyHandle>,
+    /// The articulated joint (drawer slide, door hinge).
+    pub joint: Option<JointHandle>,
+    /// Pose of the prop's frame in the world.
+    pub frame: Isometry3<f64>,
+}
+
+/// A built task scene: the world, the Panda on its table, and the props.
+#[derive(Debug)]
+pub struct TaskScene {
+    /// The world.
+    pub world: World,
+    /// The robot.
+    pub panda: Panda,
+    /// The props.
+    pub props: Props,
+    /// Where the props were placed.
+    pub placement: Placement,
+}
+
+impl TaskScene {
+    /// The table, the Panda at the ready pose with the gripper open, and nothing else.
+    pub fn base(seed: u64) -> Result<(World, Panda), TaskError> {
+        let mut world = WorldBuilder::new().seed(seed).build()?;
+        let table = embedded_model("table.urdf", TABLE_URDF)?
+            .insert(&mut world, &InsertOptions::default())?;
+        if let Some(body) = table.links.first().and_then(|l| l.body) {
+            world.visuals_mut().set_body_material(body, TABLE_MATERIAL);
+        }
+        let model = panda::model()?;
+        let panda = Panda::spawn(
+            &mut world,
+            &model,
+            &PandaConfig::default(),
+            &panda::READY,
+            panda::MAX_WIDTH,
+        )?;
+        Ok((world, panda))
+    }
+
+    /// Inserts a prop at `frame` (world pose).
+    pub fn insert_prop(
+        world: &mut World,
+        model: &UrdfModel,
+        frame: Isometry3<f64>,
+        fixed: bool,
+    ) -> Result<RobotHandle, TaskError> {
+        let options = InsertOptions {
+            base_pose: frame,
+            fixed_base: fixed,
+            ..InsertOptions::default()
+        };
+        Ok(model.insert(world, &options)?)
+    }
+
+    /// Position of a body in the world.
+    pub fn body_pose(&self, body: RigidBodyHandle) -> Option<Isometry3<f64>> {
+        self.world
+            .physics()
+            .bodies
+            .get(body)
+            .map(|b| from_pose(b.position()))
+    }
+
+    /// Position of the articulated joint (m or rad).
+    pub fn joint_position(&self) -> f64 {
+        self.props
+            .joint
+            .as_ref()
+            .map_or(f64::NAN, |j| j.state(self.world.physics()).0)
+    }
+}
+
+/// A pose from position and yaw about world z.
+pub fn yawed(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    )
+}
+
+/// A manipulation task: its scene, scripted demonstrator, success predicate, camera and
+/// time limit. Implement it to add a task; register it in [`tasks`].
+pub trait Task: std::fmt::Debug + Send + Sync {
+    /// Short name (`picking`, `drawer`, `door`).
+    fn name(&self) -> &'static str;
+    /// Side L of the placement square (m).
+    fn side(&self) -> f64;
+    /// Number of attention points K the model uses for this task.
+    fn attention_points(&self) -> usize;
+    /// Episode time limit (s).
+    fn time_limit(&self) -> f64;
+    /// Names of the prop-state values ([`Task::prop_state`]).
+    fn prop_state_names(&self) -> &'static [&'static str];
+    /// The task camera at `size` × `size` pixels.
+    fn camera(&self, size: u32) -> Camera {
+        Camera::new(
+            [1.3, 0.0, 0.85],
+            [0.42, 0.0, 0.15],
+            [0.0, 0.0, 1.0],
+            48.0,
+            size,
+            size,
+        )
+    }
+    /// The placements of the task.
+    fn placements(&self) -> Result<PlacementSet, TaskError> {
+        Ok(PlacementSet::new(self.side())?)
+    }
+    /// Builds the scene with the props at `placement`.
+    fn build(&self, placement: &Placement, seed: u64) -> Result<TaskScene, TaskError>;
+    /// The scripted demonstration for a built scene, with human-like variability from `rng`.
+    fn script(&self, scene: &TaskScene, rng: &mut ChaCha8Rng) -> Result<Script, TaskError>;
+    /// The prop state recorded with every sample (object pose, drawer travel, door angle).
+    fn prop_state(&self, scene: &TaskScene) -> Vec<f64>;
+    /// Task progress in the task's unit (lift height m, drawer travel m, door angle rad).
+    fn progress(&self, scene: &TaskScene) -> f64;
+    /// Whether the task is achieved in the scene's current state.
+    fn success(&self, scene: &TaskScene) -> bool;
+}
+
+/// Every task, in the paper's order.
+pub fn tasks() -> Vec<Box<dyn Task>> {
+    vec![
+        Box::new(crate::picking::Picking),
+        Box::new(crate::drawer::Drawer),
+        Box::new(crate::door::Door),
+    ]
+}
+
+/// The task named `name`.
+pub fn task(name: &str) -> Result<Box<dyn Task>, TaskError> {
+    tasks()
+        .into_iter()
+        .find(|t| t.name() == name)
+        .ok_or_else(|| TaskError::UnknownTask {
+            name: name.to_string(),
+            known: tasks()
+                .iter()
+                .map(|t| t.name())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
+}
