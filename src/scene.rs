@@ -1,11 +1,10 @@
-//! The default scene of the CLI until tasks provide theirs: the Panda on a table, with a
-//! task camera (what the model sees) and a bird's-eye camera (for videos).
+//! Scenes and cameras of the command line: a task scene at the centre of its placement
+//! square, or the Panda alone on its table; the task camera and a bird's-eye view.
 
-use anyhow::Context;
-use dpl_robots::panda::{self, Panda, PandaConfig};
+use dpl_robots::panda::Panda;
+use dpl_sim::World;
 use dpl_sim::render::Camera;
-use dpl_sim::scene::TableBuilder;
-use dpl_sim::{Material, Pattern, World, WorldBuilder};
+use dpl_tasks::{Placement, Split, Task, TaskScene};
 
 /// Which camera to render.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -17,19 +16,25 @@ pub enum CameraKind {
     Birdseye,
 }
 
+/// The task camera of the scenes without a task.
+fn default_task_camera(size: u32) -> Camera {
+    Camera::new(
+        [1.3, 0.0, 0.85],
+        [0.32, 0.0, 0.25],
+        [0.0, 0.0, 1.0],
+        52.0,
+        size,
+        size,
+    )
+}
+
 impl CameraKind {
-    /// The camera at `size` × `size` pixels.
-    pub fn camera(self, size: u32) -> Camera {
-        match self {
-            Self::Task => Camera::new(
-                [1.3, 0.0, 0.85],
-                [0.32, 0.0, 0.25],
-                [0.0, 0.0, 1.0],
-                52.0,
-                size,
-                size,
-            ),
-            Self::Birdseye => Camera::new(
+    /// The camera at `size` × `size` pixels, for `task` (or the plain table scene).
+    pub fn camera_for(self, task: Option<&dyn Task>, size: u32) -> Camera {
+        match (self, task) {
+            (Self::Task, Some(t)) => t.camera(size),
+            (Self::Task, None) => default_task_camera(size),
+            (Self::Birdseye, _) => Camera::new(
                 [1.3, 1.0, 1.2],
                 [0.3, 0.0, 0.2],
                 [0.0, 0.0, 1.0],
@@ -38,6 +43,11 @@ impl CameraKind {
                 size,
             ),
         }
+    }
+
+    /// The camera of the plain table scene.
+    pub fn camera(self, size: u32) -> Camera {
+        self.camera_for(None, size)
     }
 
     /// Default image size.
@@ -49,24 +59,24 @@ impl CameraKind {
     }
 }
 
-/// The table's material: light wood with a faint checker so depth and motion read.
-pub const TABLE: Material = Material::solid(0.52, 0.38, 0.24).with_pattern(Pattern::Checker {
-    cell: 0.1,
-    contrast: 0.18,
-});
-
 /// A world with the table and the Panda at `q`, gripper open.
 pub fn panda_on_table(q: &[f64; 7]) -> anyhow::Result<(World, Panda)> {
-    let mut world = WorldBuilder::new().build()?;
-    let table = TableBuilder::new().build(&mut world);
-    world.visuals_mut().set_material(table.collider, TABLE);
-    let model = panda::model().context("loading the embedded Panda")?;
-    let robot = Panda::spawn(
-        &mut world,
-        &model,
-        &PandaConfig::default(),
-        q,
-        panda::MAX_WIDTH,
-    )?;
-    Ok((world, robot))
+    let (mut world, mut panda) = TaskScene::base(0)?;
+    panda.teleport(world.physics_mut(), q, dpl_robots::panda::MAX_WIDTH)?;
+    Ok((world, panda))
+}
+
+/// A task's scene with its props at the centre of the placement square and the Panda at
+/// `q`.
+pub fn task_scene(task: &dyn Task, q: &[f64; 7]) -> anyhow::Result<TaskScene> {
+    let centre = Placement {
+        dx: 0.0,
+        dy: 0.0,
+        split: Split::Train,
+    };
+    let mut scene = task.build(&centre, 0)?;
+    scene
+        .panda
+        .teleport(scene.world.physics_mut(), q, dpl_robots::panda::MAX_WIDTH)?;
+    Ok(scene)
 }

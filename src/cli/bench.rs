@@ -23,6 +23,16 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Scripted demonstrations per minute per task, physics and task-camera rendering at
+    /// 10 Hz included.
+    Demos {
+        /// Demonstrations per task.
+        #[arg(long, default_value_t = 6)]
+        num: usize,
+        /// Print JSON: {"results": [{"task", "demos_per_minute", "demos"}], "backend"}.
+        #[arg(long)]
+        json: bool,
+    },
     /// Frames per second of the off-screen renderer: the Panda, the table and a cube,
     /// task camera, readback included (the arm moves between frames; only rendering is
     /// timed).
@@ -88,9 +98,38 @@ fn bench_render(size: u32, frames: usize, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn bench_demos(num: usize, json: bool) -> anyhow::Result<()> {
+    anyhow::ensure!(num > 0, "--num must be > 0");
+    let mut renderer = Renderer::new(RendererConfig::default())?;
+    let mut results = Vec::new();
+    for task in dpl_tasks::tasks() {
+        let start = Instant::now();
+        let demos = dpl_tasks::demos::generate(task.as_ref(), num, 0, &mut renderer, 64, |_| {})?;
+        let minutes = start.elapsed().as_secs_f64() / 60.0;
+        let rate = demos.len() as f64 / minutes;
+        if !json {
+            println!(
+                "demos: {:<8} {rate:.1} demonstrations/min ({} in {:.1} s)",
+                task.name(),
+                demos.len(),
+                minutes * 60.0
+            );
+        }
+        results.push(serde_json::json!({ "task": task.name(), "demos_per_minute": rate, "demos": demos.len() }));
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "results": results, "backend": renderer.adapter().backend, "adapter": renderer.adapter().name })
+        );
+    }
+    Ok(())
+}
+
 /// Runs a `dpl bench` command.
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
+        BenchCommand::Demos { num, json } => bench_demos(num, json)?,
         BenchCommand::Render { size, frames, json } => bench_render(size, frames, json)?,
         BenchCommand::Physics { dt, steps, json } => {
             anyhow::ensure!(steps > 0, "--steps must be > 0");

@@ -4,11 +4,15 @@ use anyhow::{Context, bail};
 use clap::Args;
 use dpl_robots::panda;
 use dpl_sim::render::{Renderer, RendererConfig, save_png};
-use dpl_testbed::scene::{CameraKind, panda_on_table};
+use dpl_testbed::scene::{CameraKind, panda_on_table, task_scene};
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct RenderArgs {
+    /// Task scene to render (picking, drawer, door), props at the centre of the placement
+    /// square; without it, the Panda alone on its table.
+    #[arg(long)]
+    task: Option<String>,
     /// Camera to render from.
     #[arg(long, value_enum, default_value_t = CameraKind::Task)]
     camera: CameraKind,
@@ -38,9 +42,13 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         None => panda::READY,
     };
     let size = args.size.unwrap_or(args.camera.default_size());
-    let camera = args.camera.camera(size);
+    let task = args.task.as_deref().map(dpl_tasks::task).transpose()?;
+    let camera = args.camera.camera_for(task.as_deref(), size);
     camera.validate()?;
-    let (world, _robot) = panda_on_table(&q)?;
+    let world = match &task {
+        Some(t) => task_scene(t.as_ref(), &q)?.world,
+        None => panda_on_table(&q)?.0,
+    };
     let mut renderer = Renderer::new(RendererConfig::default())?;
     let frame = renderer.render(&world, &camera)?;
     save_png(&frame.to_image(), &args.out)

@@ -109,6 +109,18 @@ impl TaskScene {
     }
 }
 
+/// A camera from the robot's right side looking at the workspace (drawer, door).
+pub fn side_camera(size: u32) -> Camera {
+    Camera::new(
+        [0.6, -1.05, 0.75],
+        [0.48, 0.0, 0.14],
+        [0.0, 0.0, 1.0],
+        45.0,
+        size,
+        size,
+    )
+}
+
 /// A pose from position and yaw about world z.
 pub fn yawed(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
     Isometry3::from_parts(

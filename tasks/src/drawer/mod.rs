@@ -40,6 +40,11 @@ impl Task for Drawer {
         12.0
     }
 
+    /// From the robot's right, so the drawer's travel and the door's swing are seen side-on.
+    fn camera(&self, size: u32) -> dpl_sim::render::Camera {
+        crate::task::side_camera(size)
+    }
+
     fn prop_state_names(&self) -> &'static [&'static str] {
         &["travel"]
     }

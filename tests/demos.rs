@@ -1,0 +1,122 @@
+//! `dpl demos` and `dpl demos check` as a user runs them.
+
+#![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
+
+use std::process::{Command, Output};
+
+fn dpl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dpl"))
+        .args(args)
+        .env("NODEVICE_SELECT", "1")
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn demos_writes_a_dataset_and_never_overwrites_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("ds");
+    let out_s = out.to_str().unwrap();
+    let args = [
+        "demos",
+        "--task",
+        "picking",
+        "--out",
+        out_s,
+        "--num",
+        "9",
+        "--image-size",
+        "32",
+        "--gif",
+    ];
+    let o = dpl(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "manifest.json",
+        "train/images.npy",
+        "train/joints.npy",
+        "validation/torques.npy",
+        "gifs/demo_00.gif",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let train = dpl_tasks::dataset::read_split(&out, dpl_tasks::Split::Train).unwrap();
+    assert_eq!(train.manifest.sequences, 5);
+    assert_eq!(train.manifest.image_size, 32);
+    let before = std::fs::read(out.join("train/joints.npy")).unwrap();
+    let again = dpl(&args);
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        !again.status.success() && stderr.contains("exists already") && stderr.contains("--force"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read(out.join("train/joints.npy")).unwrap(), before);
+}
+
+#[test]
+fn demos_check_reports_json() {
+    let o = dpl(&[
+        "demos", "check", "--task", "door", "--trials", "3", "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["task"], "door");
+    assert_eq!(v["trials"], 3);
+    assert_eq!(v["per_trial"].as_array().unwrap().len(), 3);
+    let rate = v["success_rate"].as_f64().unwrap();
+    assert!((rate - v["successes"].as_f64().unwrap() / 3.0).abs() < 1e-12);
+}
+
+#[test]
+fn demos_reject_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("x");
+    for (args, needle) in [
+        (
+            vec![
+                "demos",
+                "--task",
+                "juggling",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            "unknown task `juggling`",
+        ),
+        (
+            vec![
+                "demos",
+                "--task",
+                "picking",
+                "--out",
+                out.to_str().unwrap(),
+                "--num",
+                "0",
+            ],
+            "--num must be > 0",
+        ),
+        (
+            vec!["demos", "check", "--task", "nope"],
+            "unknown task `nope`",
+        ),
+        (
+            vec!["demos", "check", "--trials", "0"],
+            "--trials must be > 0",
+        ),
+        (
+            vec!["render", "--task", "nope", "--out", out.to_str().unwrap()],
+            "picking, drawer, door",
+        ),
+    ] {
+        let o = dpl(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && !stderr.contains("panicked"),
+            "{args:?}: {stderr}"
+        );
+        assert!(
+            stderr.contains(needle),
+            "{args:?}: `{stderr}` should mention `{needle}`"
+        );
+    }
+    assert!(!out.exists());
+}
