@@ -128,6 +128,54 @@ pub fn down_pose(xyz: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
     )
 }
 
+/// The common opening of every top-down manipulation: approach a point above the grasp,
+/// pause, descend, close the gripper, pause. `dur` maps each nominal duration to the
+/// demonstration's (human-like variation).
+pub fn top_grasp(
+    above: Vector3<f64>,
+    grasp: Vector3<f64>,
+    yaw: f64,
+    dur: &mut dyn FnMut(f64) -> f64,
+) -> Vec<Segment> {
+    vec![
+        Segment::Path {
+            name: "approach".into(),
+            poses: vec![down_pose(above, yaw)],
+            duration: dur(1.6),
+        },
+        Segment::Pause { duration: dur(0.2) },
+        Segment::Path {
+            name: "pre-grasp".into(),
+            poses: vec![down_pose(grasp, yaw)],
+            duration: dur(1.0),
+        },
+        Segment::Gripper {
+            width: 0.0,
+            duration: dur(0.6),
+        },
+        Segment::Pause { duration: dur(0.3) },
+    ]
+}
+
+/// The common ending of pulling a handle: open the gripper and retreat to `retreat`.
+pub fn release_and_retreat(
+    retreat: Vector3<f64>,
+    yaw: f64,
+    dur: &mut dyn FnMut(f64) -> f64,
+) -> Vec<Segment> {
+    vec![
+        Segment::Gripper {
+            width: MAX_WIDTH,
+            duration: dur(0.5),
+        },
+        Segment::Path {
+            name: "retreat".into(),
+            poses: vec![down_pose(retreat, yaw)],
+            duration: dur(0.8),
+        },
+    ]
+}
+
 impl Script {
     /// Samples the script every `dt` seconds, solving IK at each sample (seeded by the
     /// previous solution, so the arm moves continuously).

@@ -109,6 +109,46 @@ impl TaskScene {
     }
 }
 
+/// Builds the scene of an articulated prop (cabinet, door) that faces the robot, its
+/// front at `center` + the placement offset, and finds its joint `joint`.
+pub fn articulated_scene(
+    placement: &Placement,
+    seed: u64,
+    center: [f64; 2],
+    (file, xml): (&str, &str),
+    joint: &str,
+) -> Result<TaskScene, TaskError> {
+    let (mut world, panda) = TaskScene::base(seed)?;
+    // The prop's +x (out of its front) points to the robot base.
+    let frame = yawed(
+        center[0] + placement.dx,
+        center[1] + placement.dy,
+        0.0,
+        std::f64::consts::PI,
+    );
+    let model = embedded_model(file, xml)?;
+    let robot = TaskScene::insert_prop(&mut world, &model, frame, true)?;
+    let joint = robot.joint(joint).cloned();
+    Ok(TaskScene {
+        world,
+        panda,
+        props: Props {
+            robot,
+            object: None,
+            joint,
+            frame,
+        },
+        placement: *placement,
+    })
+}
+
+/// The hand yaw at which the fingers close along the normal of the prop's front (the pull
+/// direction of a bar handle).
+pub fn facing_yaw(frame: &Isometry3<f64>) -> f64 {
+    let out = frame.rotation * Vector3::x();
+    std::f64::consts::FRAC_PI_2 + out.y.atan2(out.x) + std::f64::consts::PI
+}
+
 /// A camera from the robot's right side looking at the workspace (drawer, door).
 pub fn side_camera(size: u32) -> Camera {
     Camera::new(

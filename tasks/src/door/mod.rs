@@ -1,8 +1,8 @@
 //! Door opening: grasp the door's bar handle from above and swing the door open about its
 //! hinge.
 
-use crate::script::{Script, Segment, down_pose};
-use crate::task::{Props, Task, TaskScene, embedded_model, yawed};
+use crate::script::{Script, Segment, down_pose, release_and_retreat, top_grasp};
+use crate::task::{Task, TaskScene, articulated_scene, facing_yaw};
 use crate::{Placement, TaskError};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -64,83 +64,44 @@ impl Task for Door {
     }
 
     fn build(&self, placement: &Placement, seed: u64) -> Result<TaskScene, TaskError> {
-        let (mut world, panda) = TaskScene::base(seed)?;
-        let frame = yawed(
-            CENTER[0] + placement.dx,
-            CENTER[1] + placement.dy,
-            0.0,
-            std::f64::consts::PI,
-        );
-        let model = embedded_model("door.urdf", DOOR_URDF)?;
-        let robot = TaskScene::insert_prop(&mut world, &model, frame, true)?;
-        let joint = robot.joint("door_hinge").cloned();
-        Ok(TaskScene {
-            world,
-            panda,
-            props: Props {
-                robot,
-                object: None,
-                joint,
-                frame,
-            },
-            placement: *placement,
-        })
+        articulated_scene(
+            placement,
+            seed,
+            CENTER,
+            ("door.urdf", DOOR_URDF),
+            "door_hinge",
+        )
     }
 
     fn script(&self, scene: &TaskScene, rng: &mut ChaCha8Rng) -> Result<Script, TaskError> {
         let frame = scene.props.frame;
         let mut jitter = |mm: f64| rng.random_range(-mm..=mm) * 1e-3;
-        let out = frame.rotation * Vector3::x();
-        let base_yaw = std::f64::consts::FRAC_PI_2 + out.y.atan2(out.x) + std::f64::consts::PI;
-        let yaw0 = base_yaw + jitter(30.0);
+        let yaw = facing_yaw(&frame) + jitter(30.0);
         let offset = Vector3::new(jitter(2.0), jitter(3.0), jitter(2.0));
         let grasp = Door::handle_at(&frame, 0.0).coords + offset;
         let above = grasp + Vector3::new(0.0, 0.0, 0.1);
         let swing = SWING + jitter(40.0);
+        // The handle's arc about the hinge; the hand turns with the door.
         let arc: Vec<Isometry3<f64>> = (1..=12)
             .map(|k| {
                 let a = swing * f64::from(k) / 12.0;
-                down_pose(Door::handle_at(&frame, a).coords + offset, yaw0 + a)
+                down_pose(Door::handle_at(&frame, a).coords + offset, yaw + a)
             })
             .collect();
         let end = arc.last().map_or(grasp, |p| p.translation.vector);
         let retreat = end + Vector3::new(0.0, 0.0, 0.1);
         let mut dur = |base: f64| base * rng.random_range(0.8..=1.2);
+        let mut segments = top_grasp(above, grasp, yaw, &mut dur);
+        segments.push(Segment::Path {
+            name: "swing".into(),
+            poses: arc,
+            duration: dur(3.0),
+        });
+        segments.extend(release_and_retreat(retreat, yaw + swing, &mut dur));
         Ok(Script {
             q0: dpl_robots::panda::READY,
             width0: dpl_robots::panda::MAX_WIDTH,
-            segments: vec![
-                Segment::Path {
-                    name: "approach".into(),
-                    poses: vec![down_pose(above, yaw0)],
-                    duration: dur(1.6),
-                },
-                Segment::Pause { duration: dur(0.2) },
-                Segment::Path {
-                    name: "pre-grasp".into(),
-                    poses: vec![down_pose(grasp, yaw0)],
-                    duration: dur(1.0),
-                },
-                Segment::Gripper {
-                    width: 0.0,
-                    duration: dur(0.5),
-                },
-                Segment::Pause { duration: dur(0.2) },
-                Segment::Path {
-                    name: "swing".into(),
-                    poses: arc,
-                    duration: dur(3.0),
-                },
-                Segment::Gripper {
-                    width: dpl_robots::panda::MAX_WIDTH,
-                    duration: dur(0.5),
-                },
-                Segment::Path {
-                    name: "retreat".into(),
-                    poses: vec![down_pose(retreat, yaw0 + swing)],
-                    duration: dur(0.8),
-                },
-            ],
+            segments,
         })
     }
 

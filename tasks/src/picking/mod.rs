@@ -1,6 +1,6 @@
 //! Picking: grasp a 5 cm cube from the table by friction and lift it.
 
-use crate::script::{Script, Segment, down_pose};
+use crate::script::{Script, Segment, down_pose, top_grasp};
 use crate::task::{Props, Task, TaskScene, embedded_model, yawed};
 use crate::{Placement, TaskError};
 use nalgebra::Vector3;
@@ -78,33 +78,19 @@ impl Task for Picking {
         let above = grasp + Vector3::new(0.0, 0.0, 0.12);
         let lifted = grasp + Vector3::new(jitter(5.0), jitter(5.0), 0.16);
         let mut dur = |base: f64| base * rng.random_range(0.8..=1.2);
+        let mut segments = top_grasp(above, grasp, yaw, &mut dur);
+        segments.extend([
+            Segment::Path {
+                name: "lift".into(),
+                poses: vec![down_pose(lifted, yaw)],
+                duration: dur(1.4),
+            },
+            Segment::Pause { duration: dur(0.5) },
+        ]);
         Ok(Script {
             q0: dpl_robots::panda::READY,
             width0: dpl_robots::panda::MAX_WIDTH,
-            segments: vec![
-                Segment::Path {
-                    name: "approach".into(),
-                    poses: vec![down_pose(above, yaw)],
-                    duration: dur(1.6),
-                },
-                Segment::Pause { duration: dur(0.2) },
-                Segment::Path {
-                    name: "descend".into(),
-                    poses: vec![down_pose(grasp, yaw)],
-                    duration: dur(1.0),
-                },
-                Segment::Gripper {
-                    width: 0.0,
-                    duration: dur(0.6),
-                },
-                Segment::Pause { duration: dur(0.3) },
-                Segment::Path {
-                    name: "lift".into(),
-                    poses: vec![down_pose(lifted, yaw)],
-                    duration: dur(1.4),
-                },
-                Segment::Pause { duration: dur(0.5) },
-            ],
+            segments,
         })
     }
 
