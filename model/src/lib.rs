@@ -1,10 +1,13 @@
 //! # dpl-model
 //!
-//! Deep predictive learning models of the testbed. The model learns from arrays only: it
-//! depends on none of the simulation crates. This crate starts with [`normalize`]: the
-//! per-dimension scaling of every modality into [0.1, 0.9] from dataset bounds, which a
-//! checkpoint stores so a rollout scales observations exactly as training did.
+//! Deep predictive learning models of the testbed, on burn. The model learns from arrays
+//! only: it depends on none of the simulation crates. So far: [`normalize`] (the
+//! per-dimension scaling of every modality into [0.1, 0.9] from dataset bounds) and
+//! [`attention`] (the attention encoder, spatial soft argmax, heatmaps and image decoder)
+//! and [`recurrent`] (the recurrent parts (i), (ii), (iii)).
 
+pub mod attention;
 pub mod normalize;
+pub mod recurrent;
 
 pub use normalize::{Bounds, NormalizeError};

@@ -1,0 +1,267 @@
+//! The image side of the model (paper Fig. 2, Table I): the attention encoder with its
+//! spatial soft argmax, the image-feature encoder, the inverse soft argmax (heatmaps at
+//! points) and the transposed-convolution decoder.
+
+use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
+use burn::prelude::*;
+use burn::tensor::activation::{leaky_relu, softmax};
+
+/// Negative slope of every LeakyReLU (eipl's 0.3).
+pub const LEAKY_SLOPE: f64 = 0.3;
+
+/// A grid of `n` coordinates from 0 to 1 inclusive.
+fn linspace(n: usize, device: &Device) -> Tensor<1> {
+    let step = if n > 1 { 1.0 / (n - 1) as f32 } else { 0.0 };
+    let values: Vec<f32> = (0..n).map(|i| i as f32 * step).collect();
+    Tensor::from_floats(values.as_slice(), device)
+}
+
+/// Spatial soft argmax: the expected image coordinates of each channel's softmax over the
+/// pixels, `softmax(x / temperature)`, with x to the right and y down, both in [0, 1].
+///
+/// `forward`: `[batch, k, h, w]` → `[batch, k, 2]` (x, y).
+#[derive(Module, Debug)]
+pub struct SpatialSoftmax {
+    temperature: f64,
+}
+
+/// Configuration of [`SpatialSoftmax`].
+#[derive(Config, Debug)]
+pub struct SpatialSoftmaxConfig {
+    /// Softmax temperature (eipl: 1e-4; small values approach a hard argmax).
+    #[config(default = 1e-4)]
+    pub temperature: f64,
+}
+
+impl SpatialSoftmaxConfig {
+    /// Builds the layer.
+    pub fn init(&self) -> SpatialSoftmax {
+        SpatialSoftmax {
+            temperature: self.temperature,
+        }
+    }
+}
+
+impl SpatialSoftmax {
+    /// Expected coordinates of each feature map.
+    pub fn forward(&self, features: Tensor<4>) -> Tensor<3> {
+        let [b, k, h, w] = features.dims();
+        let device = features.device();
+        // [b, k, h*w]
+        let flat = features.reshape([b, k, h * w]).div_scalar(self.temperature);
+        let p = softmax(flat, 2).reshape([b, k, h, w]);
+        // Marginals: [b, k, w] over columns, [b, k, h] over rows.
+        let px = p.clone().sum_dim(2).reshape([b, k, w]);
+        let py = p.sum_dim(3).reshape([b, k, h]);
+        let gx = linspace(w, &device).reshape([1, 1, w]);
+        let gy = linspace(h, &device).reshape([1, 1, h]);
+        // [b, k, 1] each
+        let x = (px * gx).sum_dim(2);
+        let y = (py * gy).sum_dim(2);
+        Tensor::cat(vec![x, y], 2) // [b, k, 2]
+    }
+}
+
+/// Inverse spatial soft argmax: a Gaussian heatmap `exp(−‖grid − p‖² / size)` at each point,
+/// in [0, 1] image coordinates.
+///
+/// `forward`: `[batch, k, 2]` → `[batch, k, h, w]`.
+#[derive(Module, Debug)]
+pub struct InverseSpatialSoftmax {
+    height: usize,
+    width: usize,
+    heatmap_size: f64,
+}
+
+/// Configuration of [`InverseSpatialSoftmax`].
+#[derive(Config, Debug)]
+pub struct InverseSpatialSoftmaxConfig {
+    /// Heatmap height (pixels).
+    pub height: usize,
+    /// Heatmap width (pixels).
+    pub width: usize,
+    /// Spread of the Gaussian in [0, 1]² units (eipl: 0.1).
+    #[config(default = 0.1)]
+    pub heatmap_size: f64,
+}
+
+impl InverseSpatialSoftmaxConfig {
+    /// Builds the layer.
+    pub fn init(&self) -> InverseSpatialSoftmax {
+        InverseSpatialSoftmax {
+            height: self.height,
+            width: self.width,
+            heatmap_size: self.heatmap_size,
+        }
+    }
+}
+
+impl InverseSpatialSoftmax {
+    /// Heatmaps centred at `points`.
+    pub fn forward(&self, points: Tensor<3>) -> Tensor<4> {
+        let [b, k, _] = points.dims();
+        let (h, w) = (self.height, self.width);
+        let device = points.device();
+        let x = points.clone().narrow(2, 0, 1).reshape([b, k, 1, 1]);
+        let y = points.narrow(2, 1, 1).reshape([b, k, 1, 1]);
+        let gx = linspace(w, &device).reshape([1, 1, 1, w]);
+        let gy = linspace(h, &device).reshape([1, 1, h, 1]);
+        let dx = (gx - x).powi_scalar(2); // [b, k, 1, w]
+        let dy = (gy - y).powi_scalar(2); // [b, k, h, 1]
+        (dx + dy).div_scalar(-self.heatmap_size).exp() // [b, k, h, w]
+    }
+}
+
+/// Three 3×3 stride-1 valid convolutions with LeakyReLU: `[b, 3, 64, 64]` → `[b, k, 58, 58]`.
+#[derive(Module, Debug)]
+pub struct ConvStack {
+    conv1: Conv2d,
+    conv2: Conv2d,
+    conv3: Conv2d,
+}
+
+/// Configuration of [`ConvStack`] (Table I: 3→16→32→K).
+#[derive(Config, Debug)]
+pub struct ConvStackConfig {
+    /// Output channels (the number of attention points K).
+    pub channels: usize,
+    /// Hidden channels.
+    #[config(default = "[16, 32]")]
+    pub hidden: [usize; 2],
+}
+
+impl ConvStackConfig {
+    /// Builds the stack on `device`.
+    pub fn init(&self, device: &Device) -> ConvStack {
+        let conv = |i, o| Conv2dConfig::new([i, o], [3, 3]).init(device);
+        ConvStack {
+            conv1: conv(3, self.hidden[0]),
+            conv2: conv(self.hidden[0], self.hidden[1]),
+            conv3: conv(self.hidden[1], self.channels),
+        }
+    }
+}
+
+impl ConvStack {
+    /// `[b, 3, h, w]` → `[b, k, h − 6, w − 6]`.
+    pub fn forward(&self, images: Tensor<4>) -> Tensor<4> {
+        let x = leaky_relu(self.conv1.forward(images), LEAKY_SLOPE);
+        let x = leaky_relu(self.conv2.forward(x), LEAKY_SLOPE);
+        leaky_relu(self.conv3.forward(x), LEAKY_SLOPE)
+    }
+}
+
+/// The image decoder: heatmaps at the predicted points times the image features, then
+/// transposed convolutions K→32→16→3 with LeakyReLU (also after the last, as in eipl).
+///
+/// `forward`: points `[b, k, 2]`, features `[b, k, 58, 58]` → image `[b, 3, 64, 64]`.
+#[derive(Module, Debug)]
+pub struct ImageDecoder {
+    heatmap: InverseSpatialSoftmax,
+    deconv1: ConvTranspose2d,
+    deconv2: ConvTranspose2d,
+    deconv3: ConvTranspose2d,
+}
+
+/// Configuration of [`ImageDecoder`].
+#[derive(Config, Debug)]
+pub struct ImageDecoderConfig {
+    /// Number of attention points K.
+    pub points: usize,
+    /// Side of the feature maps (58 for 64×64 images).
+    #[config(default = 58)]
+    pub feature_size: usize,
+    /// Heatmap spread.
+    #[config(default = 0.1)]
+    pub heatmap_size: f64,
+}
+
+impl ImageDecoderConfig {
+    /// Builds the decoder on `device`.
+    pub fn init(&self, device: &Device) -> ImageDecoder {
+        let deconv = |i, o| ConvTranspose2dConfig::new([i, o], [3, 3]).init(device);
+        ImageDecoder {
+            heatmap: InverseSpatialSoftmaxConfig::new(self.feature_size, self.feature_size)
+                .with_heatmap_size(self.heatmap_size)
+                .init(),
+            deconv1: deconv(self.points, 32),
+            deconv2: deconv(32, 16),
+            deconv3: deconv(16, 3),
+        }
+    }
+}
+
+impl ImageDecoder {
+    /// Reconstructs an image from points and features.
+    pub fn forward(&self, points: Tensor<3>, features: Tensor<4>) -> Tensor<4> {
+        let x = self.heatmap.forward(points) * features; // [b, k, 58, 58]
+        let x = leaky_relu(self.deconv1.forward(x), LEAKY_SLOPE); // [b, 32, 60, 60]
+        let x = leaky_relu(self.deconv2.forward(x), LEAKY_SLOPE); // [b, 16, 62, 62]
+        leaky_relu(self.deconv3.forward(x), LEAKY_SLOPE) // [b, 3, 64, 64]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn device() -> Device {
+        Device::default()
+    }
+
+    #[test]
+    fn soft_argmax_of_a_one_hot_map_is_that_pixel() {
+        let d = device();
+        let (h, w) = (9usize, 12usize);
+        let mut data = vec![0.0f32; 2 * h * w];
+        data[3 * w + 7] = 1.0; // channel 0: row 3, column 7
+        data[h * w + 8 * w] = 1.0; // channel 1: row 8, column 0
+        let maps = Tensor::<1>::from_floats(data.as_slice(), &d).reshape([1, 2, h, w]);
+        let points = SpatialSoftmaxConfig::new().init().forward(maps);
+        let v: Vec<f32> = points.into_data().try_to_vec::<f32>().unwrap();
+        let expect = [7.0 / 11.0, 3.0 / 8.0, 0.0, 1.0];
+        for (a, b) in v.iter().zip(expect) {
+            assert!((a - b).abs() < 1e-4, "{v:?}");
+        }
+    }
+
+    #[test]
+    fn heatmap_peaks_at_its_point() {
+        let d = device();
+        let points =
+            Tensor::<1>::from_floats([0.25f32, 0.75, 1.0, 0.0].as_slice(), &d).reshape([1, 2, 2]);
+        let maps = InverseSpatialSoftmaxConfig::new(21, 21)
+            .init()
+            .forward(points);
+        assert_eq!(maps.dims(), [1, 2, 21, 21]);
+        let v: Vec<f32> = maps.into_data().try_to_vec::<f32>().unwrap();
+        let argmax = |c: usize| {
+            let s = &v[c * 441..(c + 1) * 441];
+            let i = s
+                .iter()
+                .enumerate()
+                .fold(0, |m, (i, x)| if *x > s[m] { i } else { m });
+            (i % 21, i / 21)
+        };
+        assert_eq!(argmax(0), (5, 15)); // x 0.25 → column 5, y 0.75 → row 15
+        assert_eq!(argmax(1), (20, 0));
+        assert!((v[15 * 21 + 5] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn encoder_and_decoder_shapes() {
+        let d = device();
+        let images = Tensor::<4>::zeros([2, 3, 64, 64], &d);
+        let att = ConvStackConfig::new(8).init(&d);
+        let feat = ConvStackConfig::new(8).init(&d);
+        let maps = att.forward(images.clone());
+        assert_eq!(maps.dims(), [2, 8, 58, 58]);
+        let points = SpatialSoftmaxConfig::new().init().forward(maps);
+        assert_eq!(points.dims(), [2, 8, 2]);
+        let features = feat.forward(images);
+        let out = ImageDecoderConfig::new(8)
+            .init(&d)
+            .forward(points, features);
+        assert_eq!(out.dims(), [2, 3, 64, 64]);
+    }
+}
