@@ -4,9 +4,11 @@
 //! only: it depends on none of the simulation crates. So far: [`normalize`] (the
 //! per-dimension scaling of every modality into [0.1, 0.9] from dataset bounds) and
 //! [`attention`] (the attention encoder, spatial soft argmax, heatmaps and image decoder)
-//! and [`recurrent`] (the recurrent parts (i), (ii), (iii)).
+//! [`recurrent`] (the recurrent parts (i), (ii), (iii)) and [`loss`] (masked per-modality
+//! sequence MSE and its weights).
 
 pub mod attention;
+pub mod loss;
 pub mod normalize;
 pub mod recurrent;
 
