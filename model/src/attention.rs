@@ -264,4 +264,41 @@ mod tests {
             .forward(points, features);
         assert_eq!(out.dims(), [2, 3, 64, 64]);
     }
+
+    /// Every parameter of the two encoders and the decoder receives a gradient from an
+    /// image reconstruction loss through the points and heatmaps.
+    #[test]
+    fn image_path_parameters_get_gradients() {
+        use crate::recurrent::gradient_tests::ZeroGrads;
+        let d = Device::default().autodiff();
+        let values: Vec<f32> = (0..3 * 64 * 64)
+            .map(|i| ((i * 37) % 101) as f32 / 101.0)
+            .collect();
+        let images = Tensor::<1>::from_floats(values.as_slice(), &d).reshape([1, 3, 64, 64]);
+        let att = ConvStackConfig::new(4).init(&d);
+        let feat = ConvStackConfig::new(4).init(&d);
+        let dec = ImageDecoderConfig::new(4).init(&d);
+        // A softer temperature keeps the softmax differentiable at random initialisation.
+        let points = SpatialSoftmaxConfig::new()
+            .with_temperature(1.0)
+            .init()
+            .forward(att.forward(images.clone()));
+        let out = dec.forward(points, feat.forward(images.clone()));
+        let loss = (out - images).powi_scalar(2).mean();
+        let grads = loss.backward();
+        let mut check = ZeroGrads {
+            grads: &grads,
+            total: 0,
+            zero: 0,
+        };
+        att.visit(&mut check);
+        feat.visit(&mut check);
+        dec.visit(&mut check);
+        assert!(check.total >= 18, "{} parameters", check.total);
+        assert_eq!(
+            check.zero, 0,
+            "{} of {} parameters without gradient",
+            check.zero, check.total
+        );
+    }
 }

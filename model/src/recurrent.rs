@@ -363,3 +363,68 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+pub(crate) mod gradient_tests {
+    use super::*;
+    use burn::module::{ModuleVisitor, Param};
+    use burn::tensor::Gradients;
+
+    /// Counts parameters whose gradient is missing or zero.
+    pub(crate) struct ZeroGrads<'a> {
+        pub(crate) grads: &'a Gradients,
+        pub(crate) total: usize,
+        pub(crate) zero: usize,
+    }
+
+    impl ModuleVisitor for ZeroGrads<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            self.total += 1;
+            let nonzero = param
+                .val()
+                .grad(self.grads)
+                .is_some_and(|g| g.abs().sum().into_scalar::<f32>() > 0.0);
+            if !nonzero {
+                self.zero += 1;
+            }
+        }
+    }
+
+    /// Every parameter of every variant receives a non-zero gradient from a loss on all
+    /// predictions over a few steps.
+    #[test]
+    fn every_parameter_gets_a_gradient() {
+        let d = Device::default().autodiff();
+        for variant in [Variant::Single, Variant::Separate, Variant::SensoryUnion] {
+            let config = RecurrentConfig::new(variant, 4);
+            let part = config.init(&d);
+            let dims = config.modality_dims();
+            let mut state = part.zero_state(2, &d);
+            let mut loss = Tensor::<1>::zeros([1], &d);
+            for t in 0..3 {
+                let x: Vec<Tensor<2>> = dims
+                    .iter()
+                    .map(|&n| Tensor::ones([2, n], &d).mul_scalar(0.1 * (t + 1) as f64))
+                    .collect();
+                let (out, next) = part.step(&x, &state);
+                for o in out {
+                    loss = loss + (o - 0.3).powi_scalar(2).sum();
+                }
+                state = next;
+            }
+            let grads = loss.backward();
+            let mut check = ZeroGrads {
+                grads: &grads,
+                total: 0,
+                zero: 0,
+            };
+            part.visit(&mut check);
+            assert!(check.total > 0);
+            assert_eq!(
+                check.zero, 0,
+                "{variant:?}: {} of {} parameters without gradient",
+                check.zero, check.total
+            );
+        }
+    }
+}
