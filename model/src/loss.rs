@@ -5,9 +5,24 @@
 
 use burn::prelude::*;
 
-/// Weights of the loss terms (default 1 each).
-#[derive(Config, Debug, PartialEq)]
+/// Weights of the loss terms (default 1 each); build with [`LossWeightsConfig`].
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LossWeights {
+    /// Predicted image vs the next image.
+    pub image: f64,
+    /// Predicted attention points vs the points encoded from the next image.
+    pub attention: f64,
+    /// Predicted commanded joints.
+    pub commands: f64,
+    /// Predicted measured joints.
+    pub joints: f64,
+    /// Predicted torques.
+    pub torques: f64,
+}
+
+/// Configuration of [`LossWeights`].
+#[derive(Config, Debug, PartialEq)]
+pub struct LossWeightsConfig {
     /// Predicted image vs the next image.
     #[config(default = 1.0)]
     pub image: f64,
@@ -23,6 +38,19 @@ pub struct LossWeights {
     /// Predicted torques.
     #[config(default = 1.0)]
     pub torques: f64,
+}
+
+impl LossWeightsConfig {
+    /// The weights.
+    pub fn init(&self) -> LossWeights {
+        LossWeights {
+            image: self.image,
+            attention: self.attention,
+            commands: self.commands,
+            joints: self.joints,
+            torques: self.torques,
+        }
+    }
 }
 
 /// Masked sequence MSE: `pred`, `target` `[b, t, d]`, `mask` `[b, t]` (1 for valid steps,
