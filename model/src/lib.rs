@@ -8,10 +8,13 @@
 //! sequence MSE and its weights) and [`model`] (the whole model, one step and the t → t+1
 //! loss over padded sequences).
 
+pub use burn;
+
 pub mod attention;
 pub mod loss;
 pub mod model;
 pub mod normalize;
 pub mod recurrent;
+pub mod synthetic;
 
 pub use normalize::{Bounds, NormalizeError};

@@ -33,6 +33,23 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Training throughput of the Table-I model (K = 8, 64×64): frames per second of
+    /// forward + backward + Adam over batches of sequences, per recurrent variant, on the
+    /// default burn device (BURN_DEVICE selects another compiled backend).
+    Train {
+        /// Sequences per batch.
+        #[arg(long, default_value_t = 8)]
+        batch: usize,
+        /// Steps per sequence.
+        #[arg(long, default_value_t = 20)]
+        steps: usize,
+        /// Timed optimisation steps per variant (after one warm-up step).
+        #[arg(long, default_value_t = 3)]
+        iterations: usize,
+        /// Print JSON: {"results": [{"backend", "variant", "frames_per_second"}]}.
+        #[arg(long)]
+        json: bool,
+    },
     /// Frames per second of the off-screen renderer: the Panda, the table and a cube,
     /// task camera, readback included (the arm moves between frames; only rendering is
     /// timed).
@@ -126,9 +143,64 @@ fn bench_demos(num: usize, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn bench_train(batch: usize, steps: usize, iterations: usize, json: bool) -> anyhow::Result<()> {
+    use dpl_model::burn::optim::{AdamConfig, GradientsParams};
+    use dpl_model::burn::prelude::Device;
+    use dpl_model::loss::LossWeightsConfig;
+    use dpl_model::model::DplConfig;
+    use dpl_model::recurrent::Variant;
+    use dpl_model::synthetic::moving_blob_batch;
+    anyhow::ensure!(
+        batch > 0 && steps > 1 && iterations > 0,
+        "--batch, --steps (> 1) and --iterations must be positive"
+    );
+    let device = Device::default().autodiff();
+    let backend = format!("{device:?}");
+    let data = moving_blob_batch(&device, batch, steps, 64);
+    let weights = LossWeightsConfig::new().init();
+    let mut results = Vec::new();
+    for (name, variant) in [
+        ("i", Variant::Single),
+        ("ii", Variant::Separate),
+        ("iii", Variant::SensoryUnion),
+    ] {
+        let mut model = DplConfig::new(variant, 8).init(&device);
+        let mut optim = AdamConfig::new().init();
+        let mut elapsed = std::time::Duration::ZERO;
+        for k in 0..=iterations {
+            let start = Instant::now();
+            let loss = model.sequence_loss(&data, &weights).total;
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(1e-3, model, grads);
+            if k > 0 {
+                elapsed += start.elapsed();
+            }
+        }
+        let fps = (batch * steps * iterations) as f64 / elapsed.as_secs_f64();
+        if !json {
+            println!(
+                "train: model ({name}) {fps:.1} frames/s ({batch} sequences × {steps} steps, {backend})"
+            );
+        }
+        results.push(
+            serde_json::json!({ "backend": backend, "variant": name, "frames_per_second": fps }),
+        );
+    }
+    if json {
+        println!("{}", serde_json::json!({ "results": results }));
+    }
+    Ok(())
+}
+
 /// Runs a `dpl bench` command.
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
+        BenchCommand::Train {
+            batch,
+            steps,
+            iterations,
+            json,
+        } => bench_train(batch, steps, iterations, json)?,
         BenchCommand::Demos { num, json } => bench_demos(num, json)?,
         BenchCommand::Render { size, frames, json } => bench_render(size, frames, json)?,
         BenchCommand::Physics { dt, steps, json } => {
