@@ -1,20 +1,36 @@
 //! # dpl-model
 //!
 //! Deep predictive learning models of the testbed, on burn. The model learns from arrays
-//! only: it depends on none of the simulation crates. So far: [`normalize`] (the
-//! per-dimension scaling of every modality into [0.1, 0.9] from dataset bounds) and
-//! [`attention`] (the attention encoder, spatial soft argmax, heatmaps and image decoder)
-//! [`recurrent`] (the recurrent parts (i), (ii), (iii)), [`loss`] (masked per-modality
-//! sequence MSE and its weights) and [`model`] (the whole model, one step and the t → t+1
-//! loss over padded sequences).
+//! only: it depends on none of the simulation crates.
+//!
+//! - [`attention`]: attention encoder, spatial soft argmax, heatmaps, image decoder;
+//! - [`recurrent`]: the recurrent parts (i), (ii), (iii) from shared cells and heads;
+//! - [`model`]: the whole model, one step, whole sequences and the t → t+1 loss;
+//! - [`loss`]: masked per-modality sequence MSE and its weights;
+//! - [`data`] and [`normalize`]: the model's sequence type, [0.1, 0.9] normalisation,
+//!   mini-batches with input noise;
+//! - [`train`]: seeded, resumable training with Adam and validation;
+//! - [`checkpoint`]: self-contained checkpoint files;
+//! - [`policy`]: the closed-loop rollout policy.
 
 pub use burn;
 
 pub mod attention;
+pub mod checkpoint;
+pub mod data;
 pub mod loss;
 pub mod model;
 pub mod normalize;
+pub mod policy;
 pub mod recurrent;
 pub mod synthetic;
+pub mod train;
+
+pub use checkpoint::{Checkpoint, CheckpointError, TaskMetadata};
+pub use data::{Normalization, SequenceArrays, Sequences};
+pub use model::{DplConfig, DplModel};
+pub use policy::{Policy, PolicyOutput, RawObservation};
+pub use recurrent::Variant;
+pub use train::{TrainConfig, Trainer};
 
 pub use normalize::{Bounds, NormalizeError};

@@ -30,6 +30,56 @@ pub struct DplConfig {
     pub heatmap_size: f64,
 }
 
+/// An invalid model setting.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[error("invalid model setting `{key}` = {value}: {problem}")]
+pub struct ModelConfigError {
+    /// The setting.
+    pub key: &'static str,
+    /// Its value.
+    pub value: String,
+    /// Why it is invalid.
+    pub problem: &'static str,
+}
+
+/// Checks a model configuration before it is built.
+pub fn validate(c: &DplConfig) -> Result<(), ModelConfigError> {
+    let err = |key, value: String, problem| {
+        Err(ModelConfigError {
+            key,
+            value,
+            problem,
+        })
+    };
+    if c.points == 0 {
+        return err("points", c.points.to_string(), "K must be at least 1");
+    }
+    if c.points > 64 {
+        return err("points", c.points.to_string(), "K must be at most 64");
+    }
+    if c.image_size < 8 {
+        return err(
+            "image_size",
+            c.image_size.to_string(),
+            "images must be at least 8 pixels",
+        );
+    }
+    if c.joint_dim == 0 {
+        return err("joint_dim", c.joint_dim.to_string(), "must be at least 1");
+    }
+    if !(c.temperature > 0.0 && c.temperature.is_finite()) {
+        return err("temperature", c.temperature.to_string(), "must be positive");
+    }
+    if !(c.heatmap_size > 0.0 && c.heatmap_size.is_finite()) {
+        return err(
+            "heatmap_size",
+            c.heatmap_size.to_string(),
+            "must be positive",
+        );
+    }
+    Ok(())
+}
+
 impl DplConfig {
     /// The recurrent part's configuration.
     pub fn recurrent(&self) -> RecurrentConfig {
@@ -129,7 +179,8 @@ pub struct SequenceBatch {
     pub lengths: Vec<usize>,
 }
 
-fn at<const D: usize, const E: usize>(x: &Tensor<D>, t: usize) -> Tensor<E> {
+/// Step `t` of a `[b, t, …]` tensor: `[b, …]`.
+pub fn at<const D: usize, const E: usize>(x: &Tensor<D>, t: usize) -> Tensor<E> {
     // [b, t, …] → [b, …] at step t
     let mut dims = x.dims().to_vec();
     let squeezed: Vec<usize> = std::iter::once(dims[0]).chain(dims.drain(2..)).collect();
@@ -184,83 +235,83 @@ impl DplModel {
     }
 
     /// Runs the model over a batch of sequences from a zero state, feeding the observation
-    /// at each step, and returns the t → t+1 loss terms (padded steps masked).
-    pub fn sequence_loss(&self, batch: &SequenceBatch, weights: &LossWeights) -> LossTerms {
-        let [b, t, _, _, _] = batch.images.dims();
+    /// at each step. The encoders and the decoder run once over all B·T frames; only the
+    /// recurrent part steps through time. Equal to calling [`Self::step`] at every step.
+    pub fn forward_sequence(&self, batch: &SequenceBatch) -> SequenceOutput {
+        let [b, t, c, h, w] = batch.images.dims();
         let device = batch.images.device();
+        let k = self.points;
+        let frames = batch.images.clone().reshape([b * t, c, h, w]); // [b·t, 3, h, w]
+        let encoded = self
+            .softmax
+            .forward(self.attention.forward(frames.clone())) // [b·t, k, 2]
+            .reshape([b, t, 2 * k]);
+        let features = self.features.forward(frames); // [b·t, k, h-6, w-6]
         let mut state = self.zero_state(b, &device);
-        let mut preds = Vec::with_capacity(t);
+        let mut outs: [Vec<Tensor<2>>; 4] = Default::default();
         for s in 0..t {
-            let obs = Observation {
-                image: at::<5, 4>(&batch.images, s),
-                commands: at::<3, 2>(&batch.commands, s),
-                joints: at::<3, 2>(&batch.joints, s),
-                torques: at::<3, 2>(&batch.torques, s),
-            };
-            let (p, next) = self.step(&obs, &state);
-            preds.push(p);
+            let inputs = vec![
+                at::<3, 2>(&encoded, s),
+                at::<3, 2>(&batch.commands, s),
+                at::<3, 2>(&batch.joints, s),
+                at::<3, 2>(&batch.torques, s),
+            ];
+            let (out, next) = self.recurrent.step(&inputs, &state);
+            for (list, o) in outs.iter_mut().zip(out) {
+                list.push(o);
+            }
             state = next;
         }
-        // Predictions at 0..t-1 against targets at 1..t; valid while s + 1 < length.
-        let n = t.saturating_sub(1).max(1);
-        let shifted: Vec<usize> = batch.lengths.iter().map(|&l| l.saturating_sub(1)).collect();
-        let mask = length_mask(&shifted, n, &device);
-        let stack2 = |f: &dyn Fn(&Prediction) -> Tensor<2>| -> Tensor<3> {
-            Tensor::stack(preds.iter().take(n).map(f).collect::<Vec<_>>(), 1)
-        };
-        let target = |x: &Tensor<3>| x.clone().narrow(1, 1, n);
-        let commands = sequence_mse(
-            stack2(&|p| p.commands.clone()),
-            target(&batch.commands),
-            mask.clone(),
-        );
-        let joints = sequence_mse(
-            stack2(&|p| p.joints.clone()),
-            target(&batch.joints),
-            mask.clone(),
-        );
-        let torques = sequence_mse(
-            stack2(&|p| p.torques.clone()),
-            target(&batch.torques),
-            mask.clone(),
-        );
+        let [points, commands, joints, torques] = outs.map(|list| Tensor::stack(list, 1)); // [b, t, d]
+        let predicted = points.clone().reshape([b * t, k, 2]);
+        let images = self
+            .decoder
+            .forward(predicted, features) // [b·t, 3, h, w]
+            .reshape([b, t, c, h, w]);
+        SequenceOutput {
+            images,
+            points_encoded: encoded.reshape([b, t, k, 2]),
+            points_predicted: points.reshape([b, t, k, 2]),
+            commands,
+            joints,
+            torques,
+        }
+    }
+
+    /// The t → t+1 loss terms of `inputs` (what the model sees, possibly with noise) against
+    /// `targets` (the clean sequences), padded steps masked by `targets.lengths`.
+    pub fn sequence_loss(
+        &self,
+        inputs: &SequenceBatch,
+        targets: &SequenceBatch,
+        weights: &LossWeights,
+    ) -> LossTerms {
+        let out = self.forward_sequence(inputs);
+        let [b, t, c, h, w] = targets.images.dims();
+        let device = targets.images.device();
         let k = self.points;
-        let predicted_points: Tensor<3> = Tensor::stack(
-            preds
-                .iter()
-                .take(n)
-                .map(|p| p.points_predicted.clone().reshape([b, 2 * k]))
-                .collect::<Vec<_>>(),
-            1,
-        );
-        let encoded_next: Tensor<3> = Tensor::stack(
-            preds
-                .iter()
-                .skip(1)
-                .take(n)
-                .map(|p| p.points_encoded.clone().reshape([b, 2 * k]))
-                .collect::<Vec<_>>(),
-            1,
-        );
+        // Predictions at 0..n against targets at 1..=n; valid while s + 1 < length.
+        let n = t.saturating_sub(1).max(1);
+        let shifted: Vec<usize> = targets
+            .lengths
+            .iter()
+            .map(|&l| l.saturating_sub(1))
+            .collect();
+        let mask = length_mask(&shifted, n, &device); // [b, n]
+        let pred = |x: Tensor<3>| x.narrow(1, 0, n);
+        let next = |x: &Tensor<3>| x.clone().narrow(1, 1.min(t - 1), n);
+        let commands = sequence_mse(pred(out.commands), next(&targets.commands), mask.clone());
+        let joints = sequence_mse(pred(out.joints), next(&targets.joints), mask.clone());
+        let torques = sequence_mse(pred(out.torques), next(&targets.torques), mask.clone());
         let attention = if t > 1 {
-            sequence_mse(predicted_points, encoded_next, mask.clone())
+            let predicted = out.points_predicted.reshape([b, t, 2 * k]).narrow(1, 0, n);
+            let encoded = out.points_encoded.reshape([b, t, 2 * k]).narrow(1, 1, n);
+            sequence_mse(predicted, encoded, mask.clone())
         } else {
             Tensor::zeros([1], &device)
         };
-        let [_, _, c, h, w] = batch.images.dims();
-        let images_pred: Tensor<3> = Tensor::stack(
-            preds
-                .iter()
-                .take(n)
-                .map(|p| p.image.clone().reshape([b, c * h * w]))
-                .collect::<Vec<_>>(),
-            1,
-        );
-        let images_target = batch
-            .images
-            .clone()
-            .narrow(1, 1, n)
-            .reshape([b, n, c * h * w]);
+        let images_pred = out.images.reshape([b, t, c * h * w]).narrow(1, 0, n);
+        let images_target = next(&targets.images.clone().reshape([b, t, c * h * w]));
         let image = sequence_mse(images_pred, images_target, mask);
         let total = image.clone().mul_scalar(weights.image)
             + attention.clone().mul_scalar(weights.attention)
@@ -276,6 +327,24 @@ impl DplModel {
             total,
         }
     }
+}
+
+/// The model's outputs over whole sequences (see [`DplModel::forward_sequence`]); step s
+/// holds the predictions for step s + 1.
+#[derive(Debug, Clone)]
+pub struct SequenceOutput {
+    /// Predicted images `[b, t, 3, h, w]`.
+    pub images: Tensor<5>,
+    /// Points encoded from each observed image `[b, t, k, 2]`.
+    pub points_encoded: Tensor<4>,
+    /// Points predicted for the next step `[b, t, k, 2]`.
+    pub points_predicted: Tensor<4>,
+    /// Predicted commands `[b, t, d]`.
+    pub commands: Tensor<3>,
+    /// Predicted joints `[b, t, d]`.
+    pub joints: Tensor<3>,
+    /// Predicted torques `[b, t, d]`.
+    pub torques: Tensor<3>,
 }
 
 #[cfg(test)]
@@ -303,9 +372,47 @@ mod tests {
             assert_eq!(p.points_encoded.dims(), [2, 4, 2]);
             assert_eq!(p.points_predicted.dims(), [2, 4, 2]);
             assert_eq!(p.joints.dims(), [2, 8]);
-            let terms = model.sequence_loss(&data, &LossWeightsConfig::new().init());
+            let terms = model.sequence_loss(&data, &data, &LossWeightsConfig::new().init());
             let total = terms.total.into_scalar::<f32>();
             assert!(total.is_finite() && total > 0.0, "{variant:?}: {total}");
+        }
+    }
+
+    /// The batched sequence path equals stepping frame by frame.
+    #[test]
+    fn forward_sequence_equals_stepping() {
+        let d = Device::default();
+        for variant in [Variant::Single, Variant::Separate, Variant::SensoryUnion] {
+            let model = DplConfig::new(variant, 4).init(&d);
+            let data = batch(&d, 2, 3, 64);
+            let out = model.forward_sequence(&data);
+            let mut state = model.zero_state(2, &d);
+            for s in 0..3 {
+                let obs = Observation {
+                    image: at::<5, 4>(&data.images, s),
+                    commands: at::<3, 2>(&data.commands, s),
+                    joints: at::<3, 2>(&data.joints, s),
+                    torques: at::<3, 2>(&data.torques, s),
+                };
+                let (p, next) = model.step(&obs, &state);
+                state = next;
+                let close = |a: Tensor<2>, b: Tensor<2>, what: &str| {
+                    let diff = (a - b).abs().max().into_scalar::<f32>();
+                    assert!(diff < 1e-5, "{variant:?} step {s} {what}: {diff}");
+                };
+                close(at::<3, 2>(&out.joints, s), p.joints, "joints");
+                close(at::<3, 2>(&out.torques, s), p.torques, "torques");
+                close(
+                    at::<4, 3>(&out.points_predicted, s).reshape([2, 8]),
+                    p.points_predicted.reshape([2, 8]),
+                    "points",
+                );
+                close(
+                    at::<5, 4>(&out.images, s).reshape([2, 3 * 64 * 64]),
+                    p.image.reshape([2, 3 * 64 * 64]),
+                    "image",
+                );
+            }
         }
     }
 
@@ -319,12 +426,12 @@ mod tests {
         let weights = LossWeightsConfig::new().init();
         let mut optim = AdamConfig::new().init();
         let first = model
-            .sequence_loss(&data, &weights)
+            .sequence_loss(&data, &data, &weights)
             .total
             .into_scalar::<f32>();
         let mut last = first;
         for _ in 0..15 {
-            let loss = model.sequence_loss(&data, &weights).total;
+            let loss = model.sequence_loss(&data, &data, &weights).total;
             last = loss.clone().into_scalar::<f32>();
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optim.step(1e-3, model, grads);

@@ -16,15 +16,38 @@ use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, sigmoid, tanh};
 use serde::{Deserialize, Serialize};
 
-/// Which recurrent part.
+/// Which recurrent part (written `i`, `ii`, `iii` in configurations and on the command line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Variant {
     /// (i) one LSTM.
+    #[serde(rename = "i")]
     Single,
     /// (ii) separate RNNs integrated by a latter RNN.
+    #[serde(rename = "ii")]
     Separate,
     /// (iii) sensory RNNs and a union RNN with feedback.
+    #[serde(rename = "iii")]
     SensoryUnion,
+}
+
+impl Variant {
+    /// All variants, in the paper's order.
+    pub const ALL: [Variant; 3] = [Self::Single, Self::Separate, Self::SensoryUnion];
+
+    /// The paper's name: `i`, `ii` or `iii`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Single => "i",
+            Self::Separate => "ii",
+            Self::SensoryUnion => "iii",
+        }
+    }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "({})", self.name())
+    }
 }
 
 impl std::str::FromStr for Variant {
@@ -220,7 +243,30 @@ impl RecurrentConfig {
     }
 }
 
+/// Names of the modalities, in order.
+pub const MODALITIES: [&str; 4] = ["points", "commands", "joints", "torques"];
+
 impl RecurrentPart {
+    /// Names of the cells, in the order of [`RecurrentState::cells`]: (i) `lstm`;
+    /// (ii) one per modality then `latter`; (iii) one per modality then `union`.
+    pub fn cell_names(&self) -> Vec<String> {
+        match self.variant {
+            Variant::Single => vec!["lstm".into()],
+            Variant::Separate | Variant::SensoryUnion => {
+                let last = if self.variant == Variant::Separate {
+                    "latter"
+                } else {
+                    "union"
+                };
+                MODALITIES
+                    .iter()
+                    .map(|m| m.to_string())
+                    .chain(std::iter::once(last.to_string()))
+                    .collect()
+            }
+        }
+    }
+
     /// The variant.
     pub fn variant(&self) -> Variant {
         self.variant

@@ -39,3 +39,45 @@ pub fn moving_blob_batch(device: &Device, b: usize, t: usize, size: usize) -> Se
         lengths: vec![t; b],
     }
 }
+
+/// `n` raw sequences of `t` steps (images `size` × `size`, u8 HWC): a bright blob moving
+/// across a dark image, commands/joints/torques following sinusoids in raw units (radians,
+/// N·m), lengths from `t − n + 1` to `t` so that padding is exercised.
+pub fn moving_blob_sequences(n: usize, t: usize, size: usize) -> crate::data::Sequences {
+    let d = 8;
+    let mut images = vec![20u8; n * t * size * size * 3];
+    let mut commands = vec![0.0f32; n * t * d];
+    let mut joints = vec![0.0f32; n * t * d];
+    let mut torques = vec![0.0f32; n * t * d];
+    let lengths: Vec<usize> = (0..n).map(|i| t - i.min(t - 1)).collect();
+    for i in 0..n {
+        for s in 0..lengths[i] {
+            let phase = s as f32 / t as f32;
+            let cx = 2 + ((size - 5) as f32 * phase) as usize;
+            let cy = 2 + (i * 3) % (size - 4);
+            for y in cy.saturating_sub(2)..(cy + 3).min(size) {
+                for x in cx.saturating_sub(2)..(cx + 3).min(size) {
+                    let p = (((i * t + s) * size + y) * size + x) * 3;
+                    images[p..p + 3].copy_from_slice(&[230, 200, 40]);
+                }
+            }
+            for j in 0..d {
+                let v = (std::f32::consts::TAU * phase + j as f32 * 0.7 + i as f32 * 0.3).sin();
+                commands[(i * t + s) * d + j] = 0.8 * v;
+                joints[(i * t + s) * d + j] = 0.8 * v - 0.02;
+                torques[(i * t + s) * d + j] = 5.0 * v + j as f32;
+            }
+        }
+    }
+    crate::data::Sequences::new(crate::data::SequenceArrays {
+        image_size: size,
+        joint_dim: d,
+        steps: t,
+        images,
+        commands,
+        joints,
+        torques,
+        lengths,
+    })
+    .expect("synthetic sequences are consistent")
+}

@@ -1,0 +1,519 @@
+//! The model's own sequence type (it learns from arrays, not from the simulation's types),
+//! the per-modality normalisation stored with every checkpoint, and mini-batches with input
+//! noise.
+
+use crate::model::SequenceBatch;
+use crate::normalize::Bounds;
+use burn::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Errors of the data side.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum DataError {
+    /// An array whose length does not match the declared shape.
+    #[error("`{array}` has {got} values, expected {expected} ({shape})")]
+    Shape {
+        /// Which array.
+        array: &'static str,
+        /// Its length.
+        got: usize,
+        /// Expected length.
+        expected: usize,
+        /// The declared shape, in words.
+        shape: String,
+    },
+    /// A sequence length outside 1..=steps.
+    #[error("sequence {sequence} has length {length}, expected 1..={steps}")]
+    Length {
+        /// Which sequence.
+        sequence: usize,
+        /// Its length.
+        length: usize,
+        /// The padded length.
+        steps: usize,
+    },
+    /// No sequences.
+    #[error("no sequences")]
+    Empty,
+    /// A non-finite value.
+    #[error("`{array}` holds a non-finite value at index {index}")]
+    NotFinite {
+        /// Which array.
+        array: &'static str,
+        /// Flat index.
+        index: usize,
+    },
+    /// Normalisation bounds of the wrong size.
+    #[error("bounds of `{modality}` have {got} dimensions, the data has {expected}")]
+    Bounds {
+        /// Which modality.
+        modality: &'static str,
+        /// Dimensions of the bounds.
+        got: usize,
+        /// Dimensions of the data.
+        expected: usize,
+    },
+    /// A batch index past the end.
+    #[error("sequence index {index} out of range (there are {len})")]
+    Index {
+        /// The index.
+        index: usize,
+        /// Number of sequences.
+        len: usize,
+    },
+}
+
+/// Padded sequences of one split: images `[n, t, s, s, 3]` (u8, as recorded) and the joint
+/// modalities `[n, t, d]` in raw units, with the true length of each sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sequences {
+    image_size: usize,
+    joint_dim: usize,
+    steps: usize,
+    images: Vec<u8>,
+    commands: Vec<f32>,
+    joints: Vec<f32>,
+    torques: Vec<f32>,
+    lengths: Vec<usize>,
+}
+
+/// The raw arrays of [`Sequences::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceArrays {
+    /// Image side.
+    pub image_size: usize,
+    /// Values per joint modality.
+    pub joint_dim: usize,
+    /// Padded length.
+    pub steps: usize,
+    /// `[n, t, s, s, 3]` images.
+    pub images: Vec<u8>,
+    /// `[n, t, d]` commanded joints.
+    pub commands: Vec<f32>,
+    /// `[n, t, d]` measured joints.
+    pub joints: Vec<f32>,
+    /// `[n, t, d]` torques.
+    pub torques: Vec<f32>,
+    /// True lengths.
+    pub lengths: Vec<usize>,
+}
+
+impl Sequences {
+    /// Validates the arrays against each other.
+    pub fn new(a: SequenceArrays) -> Result<Self, DataError> {
+        let n = a.lengths.len();
+        if n == 0 {
+            return Err(DataError::Empty);
+        }
+        let (t, d, s) = (a.steps, a.joint_dim, a.image_size);
+        let check = |array, got: usize, expected: usize, shape: String| {
+            if got == expected {
+                Ok(())
+            } else {
+                Err(DataError::Shape {
+                    array,
+                    got,
+                    expected,
+                    shape,
+                })
+            }
+        };
+        check(
+            "images",
+            a.images.len(),
+            n * t * s * s * 3,
+            format!("[{n}, {t}, {s}, {s}, 3]"),
+        )?;
+        for (name, v) in [
+            ("commands", &a.commands),
+            ("joints", &a.joints),
+            ("torques", &a.torques),
+        ] {
+            check(name, v.len(), n * t * d, format!("[{n}, {t}, {d}]"))?;
+            if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+                return Err(DataError::NotFinite { array: name, index });
+            }
+        }
+        if let Some((sequence, &length)) = a
+            .lengths
+            .iter()
+            .enumerate()
+            .find(|&(_, &l)| l == 0 || l > t)
+        {
+            return Err(DataError::Length {
+                sequence,
+                length,
+                steps: t,
+            });
+        }
+        Ok(Self {
+            image_size: s,
+            joint_dim: d,
+            steps: t,
+            images: a.images,
+            commands: a.commands,
+            joints: a.joints,
+            torques: a.torques,
+            lengths: a.lengths,
+        })
+    }
+
+    /// Number of sequences.
+    pub fn len(&self) -> usize {
+        self.lengths.len()
+    }
+
+    /// Whether there are none (never true for a validated set).
+    pub fn is_empty(&self) -> bool {
+        self.lengths.is_empty()
+    }
+
+    /// Padded length.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Image side.
+    pub fn image_size(&self) -> usize {
+        self.image_size
+    }
+
+    /// Values per joint modality.
+    pub fn joint_dim(&self) -> usize {
+        self.joint_dim
+    }
+
+    /// True lengths.
+    pub fn lengths(&self) -> &[usize] {
+        &self.lengths
+    }
+
+    /// Total number of valid frames.
+    pub fn frames(&self) -> usize {
+        self.lengths.iter().sum()
+    }
+
+    /// Normalisation bounds taken from these sequences (valid steps only).
+    pub fn bounds(&self) -> Result<Normalization, DataError> {
+        let d = self.joint_dim;
+        let take = |v: &[f32]| -> Bounds {
+            let mut min = vec![f64::INFINITY; d];
+            let mut max = vec![f64::NEG_INFINITY; d];
+            for (i, &l) in self.lengths.iter().enumerate() {
+                for s in 0..l {
+                    let row = &v[(i * self.steps + s) * d..][..d];
+                    for (j, &x) in row.iter().enumerate() {
+                        min[j] = min[j].min(x as f64);
+                        max[j] = max[j].max(x as f64);
+                    }
+                }
+            }
+            Bounds { min, max }
+        };
+        Ok(Normalization {
+            commands: take(&self.commands),
+            joints: take(&self.joints),
+            torques: take(&self.torques),
+        })
+    }
+
+    /// Builds a mini-batch of the sequences `indices`, cut to the longest of them:
+    /// `(inputs, targets)`, normalised; the inputs carry `noise` when given (targets are
+    /// always clean). Images become `[b, t, 3, s, s]` in [0, 1].
+    pub fn batch(
+        &self,
+        indices: &[usize],
+        norm: &Normalization,
+        noise: Option<(&NoiseConfig, &mut ChaCha8Rng)>,
+        device: &Device,
+    ) -> Result<(SequenceBatch, SequenceBatch), DataError> {
+        norm.check(self.joint_dim)?;
+        if let Some(&index) = indices.iter().find(|&&i| i >= self.len()) {
+            return Err(DataError::Index {
+                index,
+                len: self.len(),
+            });
+        }
+        let b = indices.len();
+        let t = indices.iter().map(|&i| self.lengths[i]).max().unwrap_or(1);
+        let (s, d) = (self.image_size, self.joint_dim);
+        let frame = s * s * 3;
+        let mut images = vec![0.0f32; b * t * frame];
+        for (bi, &i) in indices.iter().enumerate() {
+            for step in 0..t {
+                let src = &self.images[(i * self.steps + step) * frame..][..frame];
+                let dst = &mut images[(bi * t + step) * frame..][..frame];
+                // HWC → CHW
+                for (p, px) in src.chunks_exact(3).enumerate() {
+                    for c in 0..3 {
+                        dst[c * s * s + p] = px[c] as f32 / 255.0;
+                    }
+                }
+            }
+        }
+        let modality = |v: &[f32], bounds: &Bounds| -> Vec<f32> {
+            let mut out = Vec::with_capacity(b * t * d);
+            for &i in indices {
+                let rows = &v[i * self.steps * d..][..t * d];
+                out.extend_from_slice(rows);
+            }
+            normalize_rows(&mut out, bounds);
+            out
+        };
+        let commands = modality(&self.commands, &norm.commands);
+        let joints = modality(&self.joints, &norm.joints);
+        let torques = modality(&self.torques, &norm.torques);
+        let lengths: Vec<usize> = indices.iter().map(|&i| self.lengths[i]).collect();
+        let build = |images: &[f32], c: &[f32], j: &[f32], q: &[f32]| SequenceBatch {
+            images: Tensor::<1>::from_floats(images, device).reshape([b, t, 3, s, s]),
+            commands: Tensor::<1>::from_floats(c, device).reshape([b, t, d]),
+            joints: Tensor::<1>::from_floats(j, device).reshape([b, t, d]),
+            torques: Tensor::<1>::from_floats(q, device).reshape([b, t, d]),
+            lengths: lengths.clone(),
+        };
+        let targets = build(&images, &commands, &joints, &torques);
+        let inputs = match noise {
+            Some((config, rng)) if config.is_active() => {
+                let mut images = images;
+                let (mut c, mut j, mut q) = (commands, joints, torques);
+                config.apply(&mut images, frame, &mut [&mut c, &mut j, &mut q], rng);
+                build(&images, &c, &j, &q)
+            }
+            _ => targets.clone(),
+        };
+        Ok((inputs, targets))
+    }
+}
+
+/// Normalises rows of `bounds.len()` values in place into [0.1, 0.9].
+pub fn normalize_rows(values: &mut [f32], bounds: &Bounds) {
+    let d = bounds.len();
+    for row in values.chunks_exact_mut(d) {
+        for (x, (&lo, &hi)) in row.iter_mut().zip(bounds.min.iter().zip(&bounds.max)) {
+            let span = hi - lo;
+            *x = if span > 0.0 {
+                (Bounds::LOW + (*x as f64 - lo) / span * (Bounds::HIGH - Bounds::LOW)) as f32
+            } else {
+                ((Bounds::LOW + Bounds::HIGH) / 2.0) as f32
+            };
+        }
+    }
+}
+
+/// Maps rows of normalised values back to raw units in place.
+pub fn denormalize_rows(values: &mut [f32], bounds: &Bounds) {
+    let d = bounds.len();
+    for row in values.chunks_exact_mut(d) {
+        for (x, (&lo, &hi)) in row.iter_mut().zip(bounds.min.iter().zip(&bounds.max)) {
+            let span = hi - lo;
+            *x = if span > 0.0 {
+                (lo + (*x as f64 - Bounds::LOW) / (Bounds::HIGH - Bounds::LOW) * span) as f32
+            } else {
+                lo as f32
+            };
+        }
+    }
+}
+
+/// The normalisation of every joint modality (images are scaled by 1/255).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Normalization {
+    /// Commanded joints.
+    pub commands: Bounds,
+    /// Measured joints.
+    pub joints: Bounds,
+    /// Torques.
+    pub torques: Bounds,
+}
+
+impl Normalization {
+    /// Checks that every modality has `dim` dimensions.
+    pub fn check(&self, dim: usize) -> Result<(), DataError> {
+        for (modality, b) in [
+            ("commands", &self.commands),
+            ("joints", &self.joints),
+            ("torques", &self.torques),
+        ] {
+            if b.len() != dim || b.max.len() != dim {
+                return Err(DataError::Bounds {
+                    modality,
+                    got: b.len(),
+                    expected: dim,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Input noise for training (on inputs only; targets stay clean).
+///
+/// Defaults, in normalised units: joints, commands and torques get Gaussian noise of
+/// σ = `joint_noise` × 0.8 (the width of the normalised range [0.1, 0.9]); every image pixel
+/// gets Gaussian noise σ = `image_noise` and every frame a uniform brightness shift within
+/// ±`brightness` (eipl's tutorials use σ 0.1 × range on joints, σ 0.02 and colour jitter on
+/// images).
+#[derive(Config, Debug, PartialEq)]
+pub struct NoiseConfig {
+    /// Joint-modality noise as a fraction of the normalised range.
+    #[config(default = 0.05)]
+    pub joint_noise: f64,
+    /// Per-pixel Gaussian σ on images in [0, 1].
+    #[config(default = 0.02)]
+    pub image_noise: f64,
+    /// Per-frame brightness shift bound.
+    #[config(default = 0.1)]
+    pub brightness: f64,
+}
+
+impl NoiseConfig {
+    /// Whether any noise is on.
+    pub fn is_active(&self) -> bool {
+        self.joint_noise > 0.0 || self.image_noise > 0.0 || self.brightness > 0.0
+    }
+
+    fn apply(
+        &self,
+        images: &mut [f32],
+        frame: usize,
+        modalities: &mut [&mut Vec<f32>],
+        rng: &mut ChaCha8Rng,
+    ) {
+        let joint_sigma = (self.joint_noise * (Bounds::HIGH - Bounds::LOW)) as f32;
+        if joint_sigma > 0.0 {
+            for m in modalities.iter_mut() {
+                for x in m.iter_mut() {
+                    *x += joint_sigma * gaussian(rng);
+                }
+            }
+        }
+        let sigma = self.image_noise as f32;
+        let bright = self.brightness as f32;
+        for f in images.chunks_exact_mut(frame) {
+            let shift = if bright > 0.0 {
+                rng.random_range(-bright..=bright)
+            } else {
+                0.0
+            };
+            for x in f.iter_mut() {
+                let n = if sigma > 0.0 {
+                    sigma * gaussian(rng)
+                } else {
+                    0.0
+                };
+                *x = (*x + shift + n).clamp(0.0, 1.0);
+            }
+        }
+    }
+}
+
+/// A standard normal sample (Box–Muller).
+fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
+    let u1: f32 = rng.random_range(f32::EPSILON..1.0);
+    let u2: f32 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+}
+
+/// A generator seeded from `seed` and a stream number (epoch, purpose…).
+pub fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arrays(n: usize, t: usize) -> SequenceArrays {
+        SequenceArrays {
+            image_size: 4,
+            joint_dim: 2,
+            steps: t,
+            images: (0..n * t * 48).map(|i| (i % 256) as u8).collect(),
+            commands: (0..n * t * 2).map(|i| i as f32).collect(),
+            joints: (0..n * t * 2).map(|i| -(i as f32)).collect(),
+            torques: vec![1.0; n * t * 2],
+            lengths: vec![t; n],
+        }
+    }
+
+    #[test]
+    fn validation_catches_bad_arrays() {
+        assert!(Sequences::new(arrays(2, 3)).is_ok());
+        let mut a = arrays(2, 3);
+        a.joints.pop();
+        assert!(matches!(
+            Sequences::new(a),
+            Err(DataError::Shape {
+                array: "joints",
+                ..
+            })
+        ));
+        let mut a = arrays(2, 3);
+        a.lengths[1] = 4;
+        assert!(matches!(
+            Sequences::new(a),
+            Err(DataError::Length { sequence: 1, .. })
+        ));
+        let mut a = arrays(2, 3);
+        a.torques[3] = f32::NAN;
+        assert!(matches!(
+            Sequences::new(a),
+            Err(DataError::NotFinite { .. })
+        ));
+        let mut a = arrays(1, 3);
+        a.lengths.clear();
+        assert_eq!(Sequences::new(a), Err(DataError::Empty));
+    }
+
+    #[test]
+    fn batches_are_normalised_chw_and_noise_only_on_inputs() {
+        let d = Device::default();
+        let mut a = arrays(3, 4);
+        a.lengths = vec![2, 3, 4];
+        let seqs = Sequences::new(a).unwrap();
+        let norm = seqs.bounds().unwrap();
+        let (inputs, targets) = seqs.batch(&[0, 1], &norm, None, &d).unwrap();
+        assert_eq!(inputs.images.dims(), [2, 3, 3, 4, 4]); // cut to the longest (3)
+        assert_eq!(targets.lengths, vec![2, 3]);
+        let j: Vec<f32> = targets.commands.into_data().try_to_vec::<f32>().unwrap();
+        assert!(j.iter().all(|v| (0.0999..=0.9001).contains(v)), "{j:?}");
+        // Pixel (0, 0) of frame 0, channel 1 is byte 1.
+        let img: Vec<f32> = targets.images.into_data().try_to_vec::<f32>().unwrap();
+        assert!((img[16] - 1.0 / 255.0).abs() < 1e-7);
+        let config = NoiseConfig::new();
+        let mut r = rng(1, 0);
+        let (noisy, clean) = seqs
+            .batch(&[2], &norm, Some((&config, &mut r)), &d)
+            .unwrap();
+        let diff = (noisy.joints - clean.joints.clone())
+            .abs()
+            .max()
+            .into_scalar::<f32>();
+        assert!(diff > 0.0);
+        let (_, again) = seqs.batch(&[2], &norm, None, &d).unwrap();
+        let same = (again.joints - clean.joints)
+            .abs()
+            .max()
+            .into_scalar::<f32>();
+        assert_eq!(same, 0.0);
+        assert!(seqs.batch(&[5], &norm, None, &d).is_err());
+    }
+
+    #[test]
+    fn normalise_round_trip() {
+        let b = Bounds {
+            min: vec![-1.0, 0.0],
+            max: vec![1.0, 0.0],
+        };
+        let mut v = vec![0.5f32, 3.0, -1.0, 0.0];
+        normalize_rows(&mut v, &b);
+        assert!((v[0] - 0.7).abs() < 1e-6 && (v[1] - 0.5).abs() < 1e-6);
+        denormalize_rows(&mut v, &b);
+        assert!((v[0] - 0.5).abs() < 1e-6 && (v[2] + 1.0).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,442 @@
+//! Training: seeded initialisation, mini-batch epochs with full backpropagation through
+//! time, Adam, validation loss, and the state a checkpoint needs to resume exactly.
+//!
+//! Determinism: weights are initialised from the run seed by our own generator (not the
+//! backend's global one), each epoch's shuffle and input noise come from a generator seeded
+//! by (seed, epoch), and parameter ids are numbered in module order. The same seed gives
+//! bit-identical weights on the same backend; a resumed run equals an uninterrupted one.
+
+use crate::data::{DataError, NoiseConfig, Normalization, Sequences, rng};
+use crate::loss::LossWeightsConfig;
+use crate::model::{DplConfig, DplModel, LossTerms};
+use burn::module::{ModuleMapper, Param, ParamId};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use rand::Rng;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+/// Training hyper-parameters (defaults: eipl's tutorials where the paper is silent).
+#[derive(Config, Debug, PartialEq)]
+pub struct TrainConfig {
+    /// Passes over the training split.
+    #[config(default = 300)]
+    pub epochs: usize,
+    /// Sequences per mini-batch.
+    #[config(default = 5)]
+    pub batch_size: usize,
+    /// Adam learning rate.
+    #[config(default = 1e-3)]
+    pub learning_rate: f64,
+    /// Adam ε.
+    #[config(default = 1e-7)]
+    pub adam_epsilon: f64,
+    /// Gradient-norm clipping (0 = off).
+    #[config(default = 0.0)]
+    pub grad_clip: f64,
+    /// Run seed: initial weights, shuffling, noise.
+    #[config(default = 0)]
+    pub seed: u64,
+    /// Weights of the loss terms.
+    #[config(default = "LossWeightsConfig::new()")]
+    pub loss: LossWeightsConfig,
+    /// Input noise.
+    #[config(default = "NoiseConfig::new()")]
+    pub noise: NoiseConfig,
+}
+
+/// One epoch's mean loss terms (per batch of sequences).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct LossLog {
+    /// Image term.
+    pub image: f64,
+    /// Attention term.
+    pub attention: f64,
+    /// Commands term.
+    pub commands: f64,
+    /// Joints term.
+    pub joints: f64,
+    /// Torques term.
+    pub torques: f64,
+    /// Weighted total.
+    pub total: f64,
+}
+
+impl LossLog {
+    fn from_terms(t: &LossTerms) -> Self {
+        let v = |x: &Tensor<1>| x.clone().into_scalar::<f32>() as f64;
+        Self {
+            image: v(&t.image),
+            attention: v(&t.attention),
+            commands: v(&t.commands),
+            joints: v(&t.joints),
+            torques: v(&t.torques),
+            total: v(&t.total),
+        }
+    }
+
+    fn add(&mut self, o: &Self, w: f64) {
+        self.image += o.image * w;
+        self.attention += o.attention * w;
+        self.commands += o.commands * w;
+        self.joints += o.joints * w;
+        self.torques += o.torques * w;
+        self.total += o.total * w;
+    }
+
+    /// Whether every term is finite.
+    pub fn is_finite(&self) -> bool {
+        [
+            self.image,
+            self.attention,
+            self.commands,
+            self.joints,
+            self.torques,
+            self.total,
+        ]
+        .iter()
+        .all(|x| x.is_finite())
+    }
+}
+
+/// What one epoch did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpochLog {
+    /// Epoch number (1-based).
+    pub epoch: usize,
+    /// Optimisation steps so far.
+    pub steps: usize,
+    /// Mean training loss.
+    pub train: LossLog,
+    /// Validation loss (clean inputs), if a validation split was given.
+    pub validation: Option<LossLog>,
+}
+
+/// Errors of training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// Bad data.
+    #[error(transparent)]
+    Data(#[from] DataError),
+    /// A bad model setting.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelConfigError),
+    /// The data does not fit the model.
+    #[error("{what}: the model expects {expected}, the data has {found}")]
+    Mismatch {
+        /// What differs.
+        what: &'static str,
+        /// The model's value.
+        expected: usize,
+        /// The data's value.
+        found: usize,
+    },
+    /// A bad hyper-parameter.
+    #[error("invalid training setting `{key}`: {problem}")]
+    Setting {
+        /// The setting.
+        key: &'static str,
+        /// Why.
+        problem: String,
+    },
+    /// The loss became NaN or infinite.
+    #[error("the training loss became non-finite at epoch {epoch} (step {step})")]
+    Diverged {
+        /// Epoch.
+        epoch: usize,
+        /// Step.
+        step: usize,
+    },
+}
+
+/// Renumbers parameter ids in module order and draws initial weights from our generator:
+/// Xavier-uniform for every weight (rank ≥ 2), zero for biases (eipl's scheme, except
+/// the LSTM recurrent weights, which eipl makes orthogonal).
+struct SeededInit {
+    next: u64,
+    rng: rand_chacha::ChaCha8Rng,
+    init: bool,
+}
+
+impl ModuleMapper for SeededInit {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        self.next += 1;
+        let (_, tensor, mapper) = param.consume();
+        let tensor = if self.init {
+            let dims = tensor.dims();
+            let device = tensor.device();
+            let grad = tensor.is_require_grad();
+            let n: usize = dims.iter().product();
+            let values: Vec<f32> = if D >= 2 {
+                // Linear [in, out]; conv [out, in, kh, kw]; deconv [in, out, kh, kw].
+                let receptive: usize = dims[2..].iter().product();
+                let fans = (dims[0] + dims[1]) * receptive;
+                let bound = (6.0 / fans as f64).sqrt() as f32;
+                (0..n)
+                    .map(|_| self.rng.random_range(-bound..=bound))
+                    .collect()
+            } else {
+                vec![0.0; n]
+            };
+            Tensor::<1>::from_floats(values.as_slice(), &device)
+                .reshape(dims)
+                .set_require_grad(grad)
+        } else {
+            tensor
+        };
+        Param::from_mapped_value(ParamId::from(self.next), tensor, mapper)
+    }
+}
+
+/// Builds the model with weights drawn from `seed` and parameter ids in module order.
+pub fn init_model(config: &DplConfig, seed: u64, device: &Device) -> DplModel {
+    config.init(device).map(&mut SeededInit {
+        next: 0,
+        rng: rng(seed, u64::MAX),
+        init: true,
+    })
+}
+
+/// Gives a loaded model the same parameter ids as [`init_model`] (keeping its weights).
+pub(crate) fn renumber(model: DplModel) -> DplModel {
+    model.map(&mut SeededInit {
+        next: 0,
+        rng: rng(0, 0),
+        init: false,
+    })
+}
+
+/// A training run in progress: model, optimizer, and where it is.
+pub struct Trainer {
+    pub(crate) model: DplModel,
+    pub(crate) optim: ModuleOptimizer,
+    pub(crate) model_config: DplConfig,
+    pub(crate) config: TrainConfig,
+    pub(crate) normalization: Normalization,
+    pub(crate) history: Vec<EpochLog>,
+    pub(crate) steps: usize,
+    pub(crate) device: Device,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("model_config", &self.model_config)
+            .field("config", &self.config)
+            .field("epoch", &self.epoch())
+            .field("steps", &self.steps)
+            .finish_non_exhaustive()
+    }
+}
+
+pub(crate) fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
+    let adam = AdamConfig::new().with_epsilon(config.adam_epsilon as f32);
+    let adam = if config.grad_clip > 0.0 {
+        adam.with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(
+            config.grad_clip as f32,
+        )))
+    } else {
+        adam
+    };
+    adam.init()
+}
+
+impl TrainConfig {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), TrainError> {
+        let bad = |key, problem: &str| {
+            Err(TrainError::Setting {
+                key,
+                problem: problem.to_string(),
+            })
+        };
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be at least 1");
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return bad("learning_rate", "must be positive");
+        }
+        if !(self.adam_epsilon > 0.0) {
+            return bad("adam_epsilon", "must be positive");
+        }
+        if self.grad_clip < 0.0 {
+            return bad("grad_clip", "must be ≥ 0");
+        }
+        let n = &self.noise;
+        if [n.joint_noise, n.image_noise, n.brightness]
+            .iter()
+            .any(|x| !(x.is_finite() && *x >= 0.0))
+        {
+            return bad("noise", "noise levels must be finite and ≥ 0");
+        }
+        let w = &self.loss;
+        if [w.image, w.attention, w.commands, w.joints, w.torques]
+            .iter()
+            .any(|x| !(x.is_finite() && *x >= 0.0))
+        {
+            return bad("loss", "loss weights must be finite and ≥ 0");
+        }
+        Ok(())
+    }
+}
+
+impl Trainer {
+    /// A fresh run on `device` (an autodiff device).
+    pub fn new(
+        model_config: DplConfig,
+        config: TrainConfig,
+        normalization: Normalization,
+        device: &Device,
+    ) -> Result<Self, TrainError> {
+        config.validate()?;
+        crate::model::validate(&model_config)?;
+        normalization.check(model_config.joint_dim)?;
+        Ok(Self {
+            model: init_model(&model_config, config.seed, device),
+            optim: optimizer(&config),
+            model_config,
+            config,
+            normalization,
+            history: Vec::new(),
+            steps: 0,
+            device: device.clone(),
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &DplModel {
+        &self.model
+    }
+
+    /// The model's configuration.
+    pub fn model_config(&self) -> &DplConfig {
+        &self.model_config
+    }
+
+    /// The training configuration.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// Mutable access to the configuration (e.g. more epochs on resume).
+    pub fn config_mut(&mut self) -> &mut TrainConfig {
+        &mut self.config
+    }
+
+    /// The normalisation.
+    pub fn normalization(&self) -> &Normalization {
+        &self.normalization
+    }
+
+    /// Epochs done so far.
+    pub fn epoch(&self) -> usize {
+        self.history.len()
+    }
+
+    /// Optimisation steps done so far.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Every epoch's log.
+    pub fn history(&self) -> &[EpochLog] {
+        &self.history
+    }
+
+    /// Whether all configured epochs are done.
+    pub fn finished(&self) -> bool {
+        self.epoch() >= self.config.epochs
+    }
+
+    fn check_data(&self, data: &Sequences) -> Result<(), TrainError> {
+        let c = &self.model_config;
+        for (what, expected, found) in [
+            ("image size", c.image_size, data.image_size()),
+            ("joint dimensions", c.joint_dim, data.joint_dim()),
+        ] {
+            if expected != found {
+                return Err(TrainError::Mismatch {
+                    what,
+                    expected,
+                    found,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs one epoch over `train` (shuffled mini-batches, noisy inputs, one Adam step per
+    /// batch), then the clean loss on `validation`.
+    pub fn run_epoch(
+        &mut self,
+        train: &Sequences,
+        validation: Option<&Sequences>,
+    ) -> Result<EpochLog, TrainError> {
+        self.check_data(train)?;
+        if let Some(v) = validation {
+            self.check_data(v)?;
+        }
+        let epoch = self.epoch() + 1;
+        let mut r = rng(self.config.seed, epoch as u64);
+        let mut order: Vec<usize> = (0..train.len()).collect();
+        order.shuffle(&mut r);
+        let weights = self.config.loss.init();
+        let mut log = LossLog::default();
+        let batches: Vec<&[usize]> = order.chunks(self.config.batch_size).collect();
+        let nb = batches.len() as f64;
+        for idx in batches {
+            let (inputs, targets) = train.batch(
+                idx,
+                &self.normalization,
+                Some((&self.config.noise, &mut r)),
+                &self.device,
+            )?;
+            let terms = self.model.sequence_loss(&inputs, &targets, &weights);
+            let l = LossLog::from_terms(&terms);
+            if !l.is_finite() {
+                return Err(TrainError::Diverged {
+                    epoch,
+                    step: self.steps,
+                });
+            }
+            log.add(&l, 1.0 / nb);
+            let grads = GradientsParams::from_grads(terms.total.backward(), &self.model);
+            self.model = self
+                .optim
+                .step(self.config.learning_rate, self.model.clone(), grads);
+            self.steps += 1;
+        }
+        let validation = match validation {
+            Some(v) => Some(self.evaluate(v)?),
+            None => None,
+        };
+        let entry = EpochLog {
+            epoch,
+            steps: self.steps,
+            train: log,
+            validation,
+        };
+        self.history.push(entry);
+        Ok(entry)
+    }
+
+    /// Mean clean loss over `data` (no gradients kept).
+    pub fn evaluate(&self, data: &Sequences) -> Result<LossLog, TrainError> {
+        self.check_data(data)?;
+        let weights = self.config.loss.init();
+        let model = self.model.valid();
+        let inner = self.device.clone().inner();
+        let mut log = LossLog::default();
+        let idx: Vec<usize> = (0..data.len()).collect();
+        let chunks: Vec<&[usize]> = idx.chunks(self.config.batch_size).collect();
+        let n = chunks.len() as f64;
+        for c in chunks {
+            let (inputs, targets) = data.batch(c, &self.normalization, None, &inner)?;
+            log.add(
+                &LossLog::from_terms(&model.sequence_loss(&inputs, &targets, &weights)),
+                1.0 / n,
+            );
+        }
+        Ok(log)
+    }
+}

@@ -1,0 +1,299 @@
+//! Training, checkpoints and the rollout policy on synthetic sequences.
+#![allow(clippy::unwrap_used)]
+
+use dpl_model::burn::module::{Module, ModuleVisitor, Param};
+use dpl_model::burn::prelude::*;
+use dpl_model::checkpoint::CheckpointError;
+use dpl_model::data::NoiseConfig;
+use dpl_model::synthetic::moving_blob_sequences;
+use dpl_model::{
+    Checkpoint, DplConfig, DplModel, Policy, RawObservation, TaskMetadata, TrainConfig, Trainer,
+    Variant,
+};
+
+/// Small images keep the tests fast; the model is otherwise the Table-I one.
+const SIZE: usize = 16;
+
+fn device() -> Device {
+    Device::default().autodiff()
+}
+
+fn task() -> TaskMetadata {
+    TaskMetadata {
+        name: "synthetic".into(),
+        control_hz: 10.0,
+        dataset: "moving blob".into(),
+    }
+}
+
+fn trainer(variant: Variant, seed: u64, epochs: usize) -> (Trainer, dpl_model::Sequences) {
+    let data = moving_blob_sequences(4, 8, SIZE);
+    let config = TrainConfig::new()
+        .with_epochs(epochs)
+        .with_batch_size(2)
+        .with_seed(seed);
+    let t = Trainer::new(
+        DplConfig::new(variant, 2).with_image_size(SIZE),
+        config,
+        data.bounds().unwrap(),
+        &device(),
+    )
+    .unwrap();
+    (t, data)
+}
+
+struct Bits(Vec<u32>);
+impl ModuleVisitor for Bits {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let v: Vec<f32> = param.val().into_data().try_to_vec::<f32>().unwrap();
+        self.0.extend(v.iter().map(|x| x.to_bits()));
+    }
+}
+
+fn bits(model: &DplModel) -> Vec<u32> {
+    let mut b = Bits(Vec::new());
+    model.visit(&mut b);
+    b.0
+}
+
+/// Each variant fits a tiny synthetic dataset: the training loss falls at least tenfold
+/// within 150 Adam steps (noise off, so the loss is that of the data).
+#[test]
+fn every_variant_overfits_a_tiny_dataset() {
+    let data = moving_blob_sequences(2, 8, SIZE);
+    for variant in Variant::ALL {
+        let config = TrainConfig::new()
+            .with_epochs(150)
+            .with_batch_size(2)
+            .with_learning_rate(3e-3)
+            .with_noise(
+                NoiseConfig::new()
+                    .with_joint_noise(0.0)
+                    .with_image_noise(0.0)
+                    .with_brightness(0.0),
+            );
+        let mut t = Trainer::new(
+            DplConfig::new(variant, 2).with_image_size(SIZE),
+            config,
+            data.bounds().unwrap(),
+            &device(),
+        )
+        .unwrap();
+        let first = t.evaluate(&data).unwrap().total;
+        let mut best = first;
+        while !t.finished() {
+            let log = t.run_epoch(&data, None).unwrap();
+            best = best.min(log.train.total);
+            if best * 10.0 <= first {
+                break;
+            }
+        }
+        let last = t.evaluate(&data).unwrap().total;
+        assert!(
+            last * 10.0 <= first,
+            "{variant}: loss {first:.4} → {last:.4} after {} steps",
+            t.steps()
+        );
+    }
+}
+
+#[test]
+fn same_seed_gives_bit_identical_weights() {
+    let (mut a, data) = trainer(Variant::SensoryUnion, 7, 2);
+    let (mut b, _) = trainer(Variant::SensoryUnion, 7, 2);
+    let (c, _) = trainer(Variant::SensoryUnion, 8, 2);
+    assert_eq!(bits(a.model()), bits(b.model()), "initial weights");
+    assert_ne!(
+        bits(a.model()),
+        bits(c.model()),
+        "another seed, other weights"
+    );
+    for _ in 0..2 {
+        let la = a.run_epoch(&data, Some(&data)).unwrap();
+        let lb = b.run_epoch(&data, Some(&data)).unwrap();
+        assert_eq!(la, lb);
+    }
+    assert_eq!(bits(a.model()), bits(b.model()), "after training");
+}
+
+#[test]
+fn resumed_training_equals_uninterrupted_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("last.ckpt");
+    let (mut straight, data) = trainer(Variant::Separate, 3, 3);
+    for _ in 0..3 {
+        straight.run_epoch(&data, Some(&data)).unwrap();
+    }
+    let (mut first, _) = trainer(Variant::Separate, 3, 3);
+    for _ in 0..2 {
+        first.run_epoch(&data, Some(&data)).unwrap();
+    }
+    Checkpoint::from_trainer(&first, &task(), true)
+        .unwrap()
+        .save(&path)
+        .unwrap();
+    drop(first);
+    let ckpt = Checkpoint::load(&path).unwrap();
+    assert_eq!(ckpt.meta.epoch, 2);
+    assert_eq!(ckpt.meta.task, task());
+    let mut resumed = ckpt.into_trainer(&device()).unwrap();
+    assert_eq!(resumed.epoch(), 2);
+    resumed.run_epoch(&data, Some(&data)).unwrap();
+    assert!(resumed.finished());
+    assert_eq!(resumed.history(), straight.history());
+    assert_eq!(bits(resumed.model()), bits(straight.model()));
+}
+
+#[test]
+fn checkpoints_round_trip_and_refuse_the_wrong_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut t, data) = trainer(Variant::Single, 1, 1);
+    t.run_epoch(&data, None).unwrap();
+    let path = dir.path().join("model.ckpt");
+    let ckpt = Checkpoint::from_trainer(&t, &task(), false).unwrap();
+    ckpt.save(&path).unwrap();
+    let loaded = Checkpoint::load(&path).unwrap();
+    assert!(
+        loaded.to_bytes() == ckpt.to_bytes(),
+        "save → load → save changes the bytes"
+    );
+    assert_eq!(
+        bits(&loaded.model(&Device::default()).unwrap()),
+        bits(t.model())
+    );
+    assert!(loaded.expect(Variant::Single, 2).is_ok());
+    let wrong = loaded.expect(Variant::SensoryUnion, 2).unwrap_err();
+    assert!(wrong.to_string().contains("(i)"), "{wrong}");
+    let wrong = loaded.expect(Variant::Single, 4).unwrap_err();
+    assert!(wrong.to_string().contains("K"), "{wrong}");
+    assert!(matches!(
+        loaded.clone().into_trainer(&device()),
+        Err(CheckpointError::NoOptimizer)
+    ));
+    // Weights under another K do not load.
+    let mut other = loaded.clone();
+    other.meta.model.points = 3;
+    let err = other.model(&Device::default()).unwrap_err();
+    assert!(matches!(err, CheckpointError::Weights(_)), "{err}");
+}
+
+#[test]
+fn corrupt_checkpoints_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let (t, _) = trainer(Variant::Single, 1, 1);
+    let bytes = Checkpoint::from_trainer(&t, &task(), true)
+        .unwrap()
+        .to_bytes();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        (
+            "garbage",
+            b"hello world, not a checkpoint".to_vec(),
+            "header",
+        ),
+        ("empty", Vec::new(), "header"),
+        ("truncated", bytes[..bytes.len() / 2].to_vec(), "truncated"),
+        ("trailing", [bytes.clone(), vec![0; 3]].concat(), "trailing"),
+        (
+            "version",
+            {
+                let mut b = bytes.clone();
+                b[8] = 9;
+                b
+            },
+            "format 9",
+        ),
+        (
+            "metadata",
+            {
+                let mut b = bytes.clone();
+                b[24] = b'#';
+                b
+            },
+            "metadata",
+        ),
+    ];
+    for (name, content, needle) in cases {
+        let path = dir.path().join(format!("{name}.ckpt"));
+        std::fs::write(&path, content).unwrap();
+        let err = Checkpoint::load(&path).unwrap_err().to_string();
+        assert!(err.contains(needle), "{name}: {err}");
+        assert!(err.contains(&path.display().to_string()), "{name}: {err}");
+    }
+    let err = Checkpoint::load(&dir.path().join("missing.ckpt")).unwrap_err();
+    assert!(matches!(err, CheckpointError::Io { .. }));
+}
+
+#[test]
+fn bad_settings_are_refused() {
+    let data = moving_blob_sequences(2, 4, SIZE);
+    let norm = data.bounds().unwrap();
+    let err = Trainer::new(
+        DplConfig::new(Variant::Single, 0).with_image_size(SIZE),
+        TrainConfig::new(),
+        norm.clone(),
+        &device(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("points"), "{err}");
+    let err = Trainer::new(
+        DplConfig::new(Variant::Single, 2).with_image_size(SIZE),
+        TrainConfig::new().with_batch_size(0),
+        norm.clone(),
+        &device(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("batch_size"), "{err}");
+    // Data of another image size than the model's.
+    let mut t = Trainer::new(
+        DplConfig::new(Variant::Single, 2).with_image_size(24),
+        TrainConfig::new(),
+        norm,
+        &device(),
+    )
+    .unwrap();
+    let err = t.run_epoch(&data, None).unwrap_err();
+    assert!(err.to_string().contains("image size"), "{err}");
+}
+
+#[test]
+fn policy_steps_carry_state_and_reset() {
+    let (t, data) = trainer(Variant::SensoryUnion, 5, 1);
+    let ckpt = Checkpoint::from_trainer(&t, &task(), false).unwrap();
+    let mut policy = Policy::from_checkpoint(&ckpt, &Device::default()).unwrap();
+    assert_eq!(
+        policy.cell_names(),
+        ["points", "commands", "joints", "torques", "union"]
+    );
+    let image = vec![100u8; SIZE * SIZE * 3];
+    let j = vec![0.1f32; 8];
+    let obs = RawObservation {
+        image: &image,
+        commands: &j,
+        joints: &j,
+        torques: &j,
+    };
+    let a = policy.step(&obs).unwrap();
+    assert_eq!(a.commands.len(), 8);
+    assert_eq!(a.image.len(), SIZE * SIZE * 3);
+    assert_eq!(a.points_encoded.len(), 2);
+    assert_eq!(a.hidden.len(), 5);
+    assert_eq!(a.hidden[4].len(), 20);
+    let b = policy.step(&obs).unwrap();
+    assert_ne!(a.hidden, b.hidden, "the state carries over");
+    policy.reset();
+    let c = policy.step(&obs).unwrap();
+    assert_eq!(a, c, "reset restores the initial state");
+    policy.set_mixing(0.5).unwrap();
+    let mixed = policy.step(&obs).unwrap();
+    assert_ne!(mixed.hidden, b.hidden, "mixing changes the inputs");
+    assert!(policy.set_mixing(1.5).is_err());
+    let short = vec![0.0f32; 7];
+    let err = policy
+        .step(&RawObservation {
+            joints: &short,
+            ..obs
+        })
+        .unwrap_err();
+    assert!(err.to_string().contains("joints"), "{err}");
+    drop(data);
+}
