@@ -4,4 +4,59 @@
 //! ([`dpl_robots`]), the tasks ([`dpl_tasks`]) and the models ([`dpl_model`]). The `dpl`
 //! binary is a thin command line over this library.
 
+pub mod plot;
+pub mod predict;
 pub mod scene;
+pub mod training;
+
+use std::path::PathBuf;
+
+/// Errors of the pipeline.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A dataset problem.
+    #[error(transparent)]
+    Dataset(#[from] dpl_tasks::dataset::DatasetError),
+    /// Arrays that do not fit the model.
+    #[error(transparent)]
+    Data(#[from] dpl_model::data::DataError),
+    /// Training failed.
+    #[error(transparent)]
+    Train(#[from] dpl_model::train::TrainError),
+    /// A checkpoint problem.
+    #[error(transparent)]
+    Checkpoint(#[from] dpl_model::CheckpointError),
+    /// The policy refused an observation or produced garbage.
+    #[error(transparent)]
+    Policy(#[from] dpl_model::policy::PolicyError),
+    /// A task problem.
+    #[error(transparent)]
+    Task(#[from] dpl_tasks::TaskError),
+    /// A bad configuration.
+    #[error("{path}: {message}")]
+    Config {
+        /// Where the configuration came from.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// Writing an image failed.
+    #[error("{path}: {message}")]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// A run-level problem (wrong directory, wrong task…).
+    #[error("{0}")]
+    Run(String),
+}

@@ -169,7 +169,7 @@ fn bench_train(batch: usize, steps: usize, iterations: usize, json: bool) -> any
         let mut elapsed = std::time::Duration::ZERO;
         for k in 0..=iterations {
             let start = Instant::now();
-            let loss = model.sequence_loss(&data, &weights).total;
+            let loss = model.sequence_loss(&data, &data, &weights).total;
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optim.step(1e-3, model, grads);
             if k > 0 {

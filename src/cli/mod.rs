@@ -4,6 +4,7 @@ mod bench;
 mod demos;
 mod render;
 mod robot;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -27,6 +28,10 @@ enum Command {
     Demos(demos::DemosArgs),
     /// Render one camera frame of a task scene (or the Panda on its table) to a PNG.
     Render(render::RenderArgs),
+    /// Train a DPL model on a dataset (`--model i|ii|iii`).
+    Train(train::TrainArgs),
+    /// Open-loop predictions of a trained model: image strips, GIFs, joint plots.
+    Predict(train::PredictArgs),
     /// Benchmarks (speed figures; tests never time anything).
     Bench {
         #[command(subcommand)]
@@ -40,6 +45,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Robot { command } => robot::run(command),
         Command::Demos(args) => demos::run(args),
         Command::Render(args) => render::run(args),
+        Command::Train(args) => train::run_train(args),
+        Command::Predict(args) => train::run_predict(args),
         Command::Bench { command } => bench::run(command),
     }
 }

@@ -1,0 +1,131 @@
+//! `dpl train` and `dpl predict`.
+
+use anyhow::Context;
+use clap::Args;
+use dpl_model::Variant;
+use dpl_model::burn::prelude::Device;
+use dpl_tasks::placement::Split;
+use dpl_testbed::training::{self, ConfigSources, TrainOptions};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+/// Train a DPL model on a dataset of demonstrations.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset directory of one task (written by `dpl demos`).
+    #[arg(long)]
+    data: PathBuf,
+    /// Recurrent part: i (one LSTM), ii (separate RNNs), iii (sensory + union RNNs).
+    #[arg(long)]
+    model: Option<Variant>,
+    /// Run directory (config.toml, loss.csv, loss.png, model.ckpt, last.ckpt).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of epochs (default: the configuration's, 300).
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// A TOML file with `[model]` and `[train]` settings (see RUN/config.toml of any run).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one setting, e.g. `--set train.learning_rate=3e-4` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Continue the run in --out from its last.ckpt.
+    #[arg(long)]
+    resume: bool,
+}
+
+/// Write open-loop predictions of a trained model on recorded sequences.
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// Run directory (or a checkpoint file).
+    #[arg(long)]
+    run: PathBuf,
+    /// Dataset directory.
+    #[arg(long)]
+    data: PathBuf,
+    /// Output directory for strips, GIFs and joint plots.
+    #[arg(long)]
+    out: PathBuf,
+    /// Which split: train or validation.
+    #[arg(long, default_value = "validation")]
+    split: String,
+    /// At most this many sequences.
+    #[arg(long, default_value_t = 4)]
+    num: usize,
+}
+
+/// The compute device: burn's default (flex on CPU); `BURN_DEVICE` selects another
+/// compiled backend.
+pub fn device() -> Device {
+    Device::default()
+}
+
+/// Runs `dpl train`.
+pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
+    if args.resume && (args.model.is_some() || args.config.is_some() || !args.set.is_empty()) {
+        anyhow::bail!(
+            "--resume continues a run with its own configuration; only --epochs may change"
+        );
+    }
+    let options = TrainOptions {
+        data: args.data.clone(),
+        out: args.out.clone(),
+        sources: ConfigSources {
+            file: args.config.clone(),
+            variant: args.model,
+            epochs: args.epochs,
+            set: args.set.clone(),
+        },
+        resume: args.resume,
+    };
+    let device = device().autodiff();
+    let pb = ProgressBar::new(0);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "epoch {pos}/{len} [{bar:25}] {msg} {elapsed_precise} ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let summary = training::train(&options, &device, |p| {
+        pb.set_length(p.epochs as u64);
+        pb.set_position(p.log.epoch as u64);
+        let t = p.log.train;
+        let val = p
+            .log
+            .validation
+            .map_or(String::new(), |v| format!(" val {:.4}", v.total));
+        pb.set_message(format!(
+            "loss {:.4} (img {:.4} att {:.4} cmd {:.4} joint {:.4} torque {:.4}){val}",
+            t.total, t.image, t.attention, t.commands, t.joints, t.torques
+        ));
+    })
+    .with_context(|| format!("training {}", args.out.display()))?;
+    pb.finish();
+    println!(
+        "trained {} epochs; best loss {:.5} at epoch {}; {:.1} frames/s; run in {}",
+        summary.epochs,
+        summary.best.0,
+        summary.best.1,
+        summary.frames_per_second,
+        summary.dir.display()
+    );
+    Ok(())
+}
+
+/// Runs `dpl predict`.
+pub fn run_predict(args: PredictArgs) -> anyhow::Result<()> {
+    let split = match args.split.as_str() {
+        "train" => Split::Train,
+        "validation" => Split::Validation,
+        other => anyhow::bail!("--split `{other}`: expected train or validation"),
+    };
+    let ckpt = training::load_run(&args.run)?;
+    let mse = dpl_testbed::predict::predict(&ckpt, &args.data, split, args.num, &args.out)?;
+    println!(
+        "open-loop command MSE (normalised) {mse:.5}; predictions in {}",
+        args.out.display()
+    );
+    Ok(())
+}

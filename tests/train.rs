@@ -1,0 +1,226 @@
+//! `dpl train` and `dpl predict` on a small real dataset: run directory contents, resume,
+//! predictions, and clear errors on bad input.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn dpl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dpl"))
+        .args(args)
+        .env("NODEVICE_SELECT", "1")
+        .output()
+        .expect("run dpl")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = dpl(args);
+    assert!(
+        out.status.success(),
+        "dpl {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn fails(args: &[&str], needles: &[&str]) {
+    let out = dpl(args);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!out.status.success(), "dpl {args:?} should fail");
+    assert!(
+        !stderr.contains("panicked"),
+        "dpl {args:?} panicked: {stderr}"
+    );
+    for n in needles {
+        assert!(
+            stderr.contains(n),
+            "dpl {args:?}: `{stderr}` should mention `{n}`"
+        );
+    }
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Small images and few demonstrations keep this test to seconds.
+fn dataset(dir: &Path) {
+    ok(&[
+        "demos",
+        "--task",
+        "picking",
+        "--out",
+        s(dir),
+        "--num",
+        "6",
+        "--image-size",
+        "16",
+    ]);
+}
+
+#[test]
+fn train_resume_predict_and_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    dataset(&data);
+    let run = tmp.path().join("run");
+    let fast = ["--set", "train.batch_size=3"];
+    let mut args = vec![
+        "train",
+        "--data",
+        s(&data),
+        "--model",
+        "i",
+        "--out",
+        s(&run),
+        "--epochs",
+        "2",
+    ];
+    args.extend(fast);
+    let out = ok(&args);
+    assert!(out.contains("trained 2 epochs"), "{out}");
+    for f in [
+        "config.toml",
+        "loss.csv",
+        "loss.png",
+        "model.ckpt",
+        "last.ckpt",
+    ] {
+        assert!(run.join(f).exists(), "{f} missing");
+    }
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(
+        config.contains("variant = \"i\"") && config.contains("batch_size = 3"),
+        "{config}"
+    );
+    // K comes from the task (picking: 4) and the image size from the dataset.
+    assert!(
+        config.contains("points = 4") && config.contains("image_size = 16"),
+        "{config}"
+    );
+    // Training again into the same directory needs --resume.
+    fails(&args, &["already holds a run", "--resume"]);
+    // Resume to 3 epochs: one more row, nothing repeated.
+    ok(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&run),
+        "--epochs",
+        "3",
+        "--resume",
+    ]);
+    let csv = std::fs::read_to_string(run.join("loss.csv")).unwrap();
+    let epochs: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(epochs, ["1", "2", "3"], "{csv}");
+    let pred = tmp.path().join("pred");
+    let out = ok(&[
+        "predict",
+        "--run",
+        s(&run),
+        "--data",
+        s(&data),
+        "--out",
+        s(&pred),
+        "--split",
+        "train",
+        "--num",
+        "1",
+    ]);
+    assert!(out.contains("MSE"), "{out}");
+    for f in ["seq_00_strip.png", "seq_00.gif", "seq_00_joints.png"] {
+        assert!(pred.join(f).exists(), "{f} missing");
+    }
+
+    // Bad input.
+    let other = tmp.path().join("other");
+    let base = [
+        "train",
+        "--data",
+        s(&data),
+        "--model",
+        "ii",
+        "--out",
+        s(&other),
+    ];
+    fn with<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
+        base.iter().chain(extra).copied().collect()
+    }
+    fails(
+        &with(&base, &["--set", "train.learnig_rate=1"]),
+        &["unknown setting `train.learnig_rate`"],
+    );
+    fails(
+        &with(&base, &["--set", "model.points=0"]),
+        &["K must be at least 1"],
+    );
+    let bad_toml = tmp.path().join("bad.toml");
+    std::fs::write(&bad_toml, "[train]\nepochz = 3\n").unwrap();
+    fails(
+        &with(&base, &["--config", s(&bad_toml)]),
+        &["bad.toml", "unknown setting `train.epochz`"],
+    );
+    fails(
+        &[
+            "train",
+            "--data",
+            s(&data),
+            "--model",
+            "iv",
+            "--out",
+            s(&other),
+        ],
+        &["unknown model `iv`"],
+    );
+    assert!(!other.join("model.ckpt").exists());
+    // A dataset with a missing array.
+    let broken = tmp.path().join("broken");
+    dataset(&broken);
+    std::fs::remove_file(broken.join("train/joints.npy")).unwrap();
+    fails(
+        &[
+            "train",
+            "--data",
+            s(&broken),
+            "--model",
+            "i",
+            "--out",
+            s(&other),
+        ],
+        &["joints.npy"],
+    );
+    // A corrupt checkpoint and a run without one.
+    let corrupt = tmp.path().join("corrupt");
+    std::fs::create_dir_all(&corrupt).unwrap();
+    std::fs::write(corrupt.join("model.ckpt"), b"not a checkpoint").unwrap();
+    fails(
+        &[
+            "predict",
+            "--run",
+            s(&corrupt),
+            "--data",
+            s(&data),
+            "--out",
+            s(&pred),
+        ],
+        &["not a valid checkpoint"],
+    );
+    fails(
+        &[
+            "predict",
+            "--run",
+            s(tmp.path()),
+            "--data",
+            s(&data),
+            "--out",
+            s(&pred),
+        ],
+        &["holds no checkpoint"],
+    );
+}
