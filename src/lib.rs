@@ -4,8 +4,13 @@
 //! ([`dpl_robots`]), the tasks ([`dpl_tasks`]) and the models ([`dpl_model`]). The `dpl`
 //! binary is a thin command line over this library.
 
+pub mod datasets;
+pub mod eval;
+pub mod metrics;
 pub mod plot;
 pub mod predict;
+pub mod reproduce;
+pub mod rollout;
 pub mod scene;
 pub mod training;
 
@@ -56,6 +61,9 @@ pub enum Error {
         /// What failed.
         message: String,
     },
+    /// Rendering failed.
+    #[error(transparent)]
+    Render(#[from] dpl_sim::render::RenderError),
     /// A run-level problem (wrong directory, wrong task…).
     #[error("{0}")]
     Run(String),

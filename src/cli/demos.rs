@@ -4,7 +4,6 @@
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use dpl_sim::render::{Renderer, RendererConfig, save_gif};
-use dpl_tasks::dataset::{Manifest, write_dataset};
 use dpl_tasks::{DemoOptions, Task, demos, run_demo};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -103,38 +102,17 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<()> {
             );
         }
         let pb = bar(args.num, task.name());
-        let demos = demos::generate(
+        let demos = dpl_testbed::datasets::generate_dataset(
             task.as_ref(),
             args.num,
             args.seed,
-            &mut renderer,
             args.image_size,
+            &mut renderer,
+            &dir,
+            args.force,
             |i| pb.set_position(i as u64),
         )?;
         pb.finish();
-        let manifest = Manifest {
-            task: task.name().to_string(),
-            seed: args.seed,
-            sensor_hz: 50.0,
-            model_hz: 10.0,
-            attention_points: task.attention_points(),
-            generator: dpl_tasks::dataset::GENERATOR.to_string(),
-            splits: ["train", "validation"]
-                .into_iter()
-                .filter(|s| {
-                    demos
-                        .iter()
-                        .any(|d| dpl_tasks::dataset::split_name(d.placement.split) == *s)
-                })
-                .map(String::from)
-                .collect(),
-        };
-        let names: Vec<String> = task
-            .prop_state_names()
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        write_dataset(&dir, &manifest, &demos, &names, args.force)?;
         if args.gif {
             write_gifs(&dir.join("gifs"), &demos, args.image_size)?;
         }

@@ -2,6 +2,7 @@
 
 mod bench;
 mod demos;
+mod eval;
 mod render;
 mod robot;
 mod train;
@@ -32,6 +33,10 @@ enum Command {
     Train(train::TrainArgs),
     /// Open-loop predictions of a trained model: image strips, GIFs, joint plots.
     Predict(train::PredictArgs),
+    /// Evaluate a trained model in closed loop (success, jerk, attention rate, PCA).
+    Eval(eval::EvalArgs),
+    /// The whole pipeline for tasks × models: demos → train → eval → report.md.
+    Reproduce(eval::ReproduceArgs),
     /// Benchmarks (speed figures; tests never time anything).
     Bench {
         #[command(subcommand)]
@@ -47,6 +52,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(args) => render::run(args),
         Command::Train(args) => train::run_train(args),
         Command::Predict(args) => train::run_predict(args),
+        Command::Eval(args) => eval::run_eval(args),
+        Command::Reproduce(args) => eval::run_reproduce(args),
         Command::Bench { command } => bench::run(command),
     }
 }

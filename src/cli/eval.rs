@@ -1,0 +1,143 @@
+//! `dpl eval` and `dpl reproduce`.
+
+use clap::Args;
+use dpl_testbed::eval::{EvalOptions, EvalReport, evaluate, trials_csv};
+use dpl_testbed::reproduce::{Profile, ReproduceOptions, reproduce};
+use dpl_testbed::training::load_run;
+use std::path::PathBuf;
+
+/// Evaluate a trained model in closed loop.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Run directory (or checkpoint file).
+    #[arg(long)]
+    run: PathBuf,
+    /// Task (must be the one the model was trained on).
+    #[arg(long)]
+    task: String,
+    /// Number of trials at random placements.
+    #[arg(long, default_value_t = 36)]
+    trials: usize,
+    /// Seed of the placements.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Input mixing α: x = α·observed + (1−α)·predicted (joint modalities).
+    #[arg(long, default_value_t = 1.0)]
+    alpha: f64,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write one GIF per trial (task view with attention points | bird's-eye view) here.
+    #[arg(long)]
+    gif: Option<PathBuf>,
+    /// Write the PCA of trial 0's hidden states here.
+    #[arg(long)]
+    pca: Option<PathBuf>,
+    /// Write the per-trial CSV here.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+}
+
+/// Run the whole pipeline (demos → train → eval) for tasks × models × seeds.
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// quick (a 2-core CPU machine, minutes) or paper (Table I and the paper's trial counts).
+    #[arg(long, default_value = "quick")]
+    profile: Profile,
+    /// Tasks, comma-separated (default: drawer for quick, all three for paper).
+    #[arg(long, value_delimiter = ',')]
+    tasks: Vec<String>,
+    /// Models, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "i,ii,iii")]
+    models: Vec<dpl_model::Variant>,
+    /// Training seeds per task × model.
+    #[arg(long, default_value_t = 1)]
+    seeds: usize,
+    /// Output directory (reused: finished stages are skipped).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Prints the aggregate table of a report.
+pub fn print_report(r: &EvalReport) {
+    println!("trial  seed        dx      dy  success  progress  jerk[m²/s⁶]  attention[1/s]  failure");
+    for t in &r.trials {
+        println!(
+            "{:>5}  {:>6}  {:>+7.3} {:>+7.3}  {:>7}  {:>8.3}  {:>11.1}  {:>14.3}  {}",
+            t.index,
+            t.seed,
+            t.offset[0],
+            t.offset[1],
+            if t.success { "yes" } else { "no" },
+            t.progress,
+            t.jerk,
+            t.attention_rate,
+            t.failure.map_or("", |f| f.name())
+        );
+    }
+    println!(
+        "{} model ({}): success {:.1}% ({}/{}), jerk {:.1} ± {:.1} m²/s⁶ (demonstrations {:.1} ± {:.1}), attention rate {:.3} ± {:.3} /s; {:.1} s wall, {:.1}× real time",
+        r.task,
+        r.model,
+        100.0 * r.success_rate,
+        r.trials.iter().filter(|t| t.success).count(),
+        r.trials.len(),
+        r.jerk.mean,
+        r.jerk.std,
+        r.demo_jerk.mean,
+        r.demo_jerk.std,
+        r.attention_rate.mean,
+        r.attention_rate.std,
+        r.wall_seconds,
+        r.realtime_factor
+    );
+    for p in &r.pca {
+        println!("  PCA h[{}]: jerk {:.2} /s⁶, explained {:?}", p.cell, p.jerk, p.explained);
+    }
+}
+
+/// Runs `dpl eval`.
+pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
+    let ckpt = load_run(&args.run)?;
+    for dir in [&args.gif, &args.pca].into_iter().flatten() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let report = evaluate(
+        &ckpt,
+        &args.task,
+        &EvalOptions {
+            trials: args.trials,
+            seed: args.seed,
+            threads: args.threads,
+            gif_dir: args.gif.clone(),
+            pca_dir: args.pca.clone(),
+            alpha: args.alpha,
+            range_scale: 1.0,
+        },
+    )?;
+    print_report(&report);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+    }
+    if let Some(path) = &args.csv {
+        std::fs::write(path, trials_csv(&report))?;
+    }
+    Ok(())
+}
+
+/// Runs `dpl reproduce`.
+pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<()> {
+    let summary = reproduce(&ReproduceOptions {
+        profile: args.profile,
+        tasks: args.tasks,
+        models: args.models,
+        seeds: args.seeds,
+        out: args.out,
+        log: Box::new(|line: &str| println!("{line}")),
+    })?;
+    println!("{summary}");
+    Ok(())
+}

@@ -1,0 +1,259 @@
+//! Closed-loop evaluation: trials at seeded random placements in parallel over CPU cores
+//! (each trial with its own world, renderer and policy, so results do not depend on the
+//! number of threads), the paper's metrics, the scripted demonstrator's jerk at the same
+//! placements as the reference, and the PCA of the hidden states of one episode.
+
+use crate::Error;
+use crate::metrics::{jerk_sum, jerk_sum_dyn, mean_std, pca3};
+use crate::plot::{LinePlot, Series};
+use crate::rollout::{RolloutOptions, Trial, rollout};
+use dpl_model::{Checkpoint, Policy};
+use dpl_sim::render::{Renderer, RendererConfig};
+use dpl_tasks::{DemoOptions, Task, run_demo};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Options of an evaluation.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Number of trials.
+    pub trials: usize,
+    /// Seed of the placements and scenes.
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    pub threads: Option<usize>,
+    /// Write one GIF per trial here.
+    pub gif_dir: Option<PathBuf>,
+    /// Write the PCA figure of trial 0's hidden states here.
+    pub pca_dir: Option<PathBuf>,
+    /// Input mixing α.
+    pub alpha: f64,
+    /// Placements spread: 1 = the training square.
+    pub range_scale: f64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            trials: 36,
+            seed: 0,
+            threads: None,
+            gif_dir: None,
+            pca_dir: None,
+            alpha: 1.0,
+            range_scale: 1.0,
+        }
+    }
+}
+
+/// Mean ± standard deviation over trials.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Stat {
+    /// Mean.
+    pub mean: f64,
+    /// Standard deviation (population).
+    pub std: f64,
+}
+
+impl Stat {
+    fn of(v: &[f64]) -> Self {
+        let (mean, std) = mean_std(v);
+        Self { mean, std }
+    }
+}
+
+/// The PCA of one cell's hidden states over an episode.
+#[derive(Debug, Clone, Serialize)]
+pub struct PcaSummary {
+    /// The cell.
+    pub cell: String,
+    /// Jerk of the 3-component trajectory at 10 Hz (1/s⁶).
+    pub jerk: f64,
+    /// Variance explained by each component.
+    pub explained: Vec<f64>,
+}
+
+/// An evaluation's results.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    /// Task.
+    pub task: String,
+    /// Model variant (`i`, `ii`, `iii`).
+    pub model: String,
+    /// Epochs the model was trained.
+    pub epochs: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Every trial.
+    pub trials: Vec<Trial>,
+    /// Successes / trials.
+    pub success_rate: f64,
+    /// TCP jerk sum (m²/s⁶) over trials.
+    pub jerk: Stat,
+    /// Attention time-varying rate (1/s) over trials.
+    pub attention_rate: Stat,
+    /// The scripted demonstrator's jerk at the same placements (m²/s⁶).
+    pub demo_jerk: Stat,
+    /// Failure reasons and their counts.
+    pub failures: BTreeMap<String, usize>,
+    /// Hidden-state PCA of trial 0, per cell.
+    pub pca: Vec<PcaSummary>,
+    /// Wall-clock seconds.
+    pub wall_seconds: f64,
+    /// Simulated seconds per wall second (all trials).
+    pub realtime_factor: f64,
+}
+
+/// Evaluates a checkpoint on `task` (which must be the task it was trained on).
+pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Result<EvalReport, Error> {
+    let task = dpl_tasks::task(task_name)?;
+    if ckpt.meta.task.name != task.name() {
+        return Err(Error::Run(format!(
+            "the checkpoint was trained on task `{}`, not `{}`",
+            ckpt.meta.task.name,
+            task.name()
+        )));
+    }
+    if options.trials == 0 {
+        return Err(Error::Run("--trials must be at least 1".into()));
+    }
+    let placements = task
+        .placements()?
+        .evaluation(options.trials, options.seed, options.range_scale);
+    let seeds: Vec<u64> = (0..options.trials)
+        .map(|i| options.seed.wrapping_mul(1_000_003).wrapping_add(i as u64 + 1))
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
+    let started = std::time::Instant::now();
+    let device = dpl_model::burn::prelude::Device::default();
+    let task_ref: &dyn Task = task.as_ref();
+    let results: Vec<Result<Trial, Error>> = pool.install(|| {
+        (0..options.trials)
+            .into_par_iter()
+            .map_init(
+                || -> Result<(Renderer, Policy), Error> {
+                    Ok((
+                        Renderer::new(RendererConfig::default())?,
+                        Policy::from_checkpoint(ckpt, &device)?,
+                    ))
+                },
+                |state, i| {
+                    let (renderer, policy) = state.as_mut().map_err(|e| Error::Run(e.to_string()))?;
+                    let ro = RolloutOptions {
+                        frames: options.gif_dir.is_some(),
+                        hidden: i == 0 && options.pca_dir.is_some(),
+                        alpha: options.alpha,
+                    };
+                    let mut trial =
+                        rollout(task_ref, &placements[i], i, seeds[i], policy, renderer, ro)?;
+                    if let Some(dir) = &options.gif_dir
+                        && !trial.frames.is_empty()
+                    {
+                        let path = dir.join(format!("trial_{i:02}.gif"));
+                        dpl_sim::render::save_gif(&trial.frames, 100, &path)?;
+                        trial.frames.clear();
+                    }
+                    Ok(trial)
+                },
+            )
+            .collect()
+    });
+    let wall = started.elapsed().as_secs_f64();
+    let mut trials = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    trials.sort_by_key(|t| t.index);
+    // The scripted demonstrator at the same placements: the jerk reference.
+    let demo_jerk: Vec<f64> = pool.install(|| {
+        (0..options.trials)
+            .into_par_iter()
+            .filter_map(|i| {
+                let (_, rec, _) = run_demo(task_ref, &placements[i], seeds[i], DemoOptions::default()).ok()?;
+                let p: Vec<[f64; 3]> = rec.tcp.iter().map(|t| [t[0] as f64, t[1] as f64, t[2] as f64]).collect();
+                Some(jerk_sum(&p, rec.dt))
+            })
+            .collect()
+    });
+    let mut failures = BTreeMap::new();
+    for t in &trials {
+        if let Some(f) = t.failure {
+            *failures.entry(f.name().to_string()).or_insert(0) += 1;
+        }
+    }
+    let mut pca = Vec::new();
+    if let (Some(dir), Some(first)) = (&options.pca_dir, trials.first_mut()) {
+        let names = Policy::from_checkpoint(ckpt, &device)?.cell_names();
+        let hidden = std::mem::take(&mut first.hidden);
+        let dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
+        for (c, name) in names.iter().enumerate() {
+            let states: Vec<Vec<f32>> = hidden.iter().map(|h| h[c].clone()).collect();
+            let (proj, explained) = pca3(&states);
+            let jerk = jerk_sum_dyn(&proj, dt);
+            let series = (0..proj.first().map_or(0, |p| p.len()))
+                .map(|k| Series {
+                    name: format!("pc{}", k + 1),
+                    points: proj.iter().enumerate().map(|(t, p)| (t as f64 * dt, p[k])).collect(),
+                })
+                .collect();
+            let plot = LinePlot {
+                title: format!("{} {} h {name} pca", task.name(), ckpt.meta.model.variant),
+                x_label: "time (s)".into(),
+                log_y: false,
+                series,
+            };
+            let path = dir.join(format!("pca_{}_{name}.png", ckpt.meta.model.variant.name()));
+            plot.render(640, 400).save(&path).map_err(|e| Error::Image {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+            pca.push(PcaSummary {
+                cell: name.clone(),
+                jerk,
+                explained,
+            });
+        }
+    }
+    let successes = trials.iter().filter(|t| t.success).count();
+    let simulated: f64 = trials.iter().map(|t| t.duration).sum();
+    Ok(EvalReport {
+        task: task.name().to_string(),
+        model: ckpt.meta.model.variant.name().to_string(),
+        epochs: ckpt.meta.epoch,
+        seed: options.seed,
+        success_rate: successes as f64 / trials.len() as f64,
+        jerk: Stat::of(&trials.iter().map(|t| t.jerk).collect::<Vec<_>>()),
+        attention_rate: Stat::of(&trials.iter().map(|t| t.attention_rate).collect::<Vec<_>>()),
+        demo_jerk: Stat::of(&demo_jerk),
+        failures,
+        pca,
+        wall_seconds: wall,
+        realtime_factor: if wall > 0.0 { simulated / wall } else { 0.0 },
+        trials,
+    })
+}
+
+/// Per-trial CSV rows.
+pub fn trials_csv(report: &EvalReport) -> String {
+    let mut s = String::from("task,model,trial,seed,dx,dy,success,progress,duration,failure,jerk,attention_rate\n");
+    for t in &report.trials {
+        s.push_str(&format!(
+            "{},{},{},{},{:.4},{:.4},{},{:.4},{:.2},{},{:.6},{:.6}\n",
+            report.task,
+            report.model,
+            t.index,
+            t.seed,
+            t.offset[0],
+            t.offset[1],
+            t.success,
+            t.progress,
+            t.duration,
+            t.failure.map_or("", |f| f.name()),
+            t.jerk,
+            t.attention_rate
+        ));
+    }
+    s
+}

@@ -1,0 +1,191 @@
+//! The paper's rollout metrics (section IV), defined precisely:
+//!
+//! - **jerk** ([`jerk_sum`]): Σₖ ‖j⃗ₖ‖² over an episode, where j⃗ₖ = (p⃗ₖ₊₃ − 3p⃗ₖ₊₂ + 3p⃗ₖ₊₁ −
+//!   p⃗ₖ) / Δt³ is the third finite difference of the TCP position p⃗ (m) sampled at the sensor
+//!   rate (50 Hz, Δt = 0.02 s). Unit: m²/s⁶ (a sum of squared jerks, as Table III; the paper
+//!   writes m/s³).
+//! - **attention time-varying rate** ([`attention_rate`]): the mean over points and model
+//!   steps of ‖Δp⃗‖ / Δt for the encoder's attention points in normalised image coordinates
+//!   ([0, 1]²) at the model rate (10 Hz, Δt = 0.1 s). Unit: 1/s (Table IV's [-/s]).
+//! - **PCA of hidden states** ([`pca3`]): the projection of a trajectory of hidden states onto
+//!   its first three principal components, and the jerk of that projected trajectory
+//!   (Σ‖third difference / Δt³‖², unit 1/s⁶ as the states are unitless).
+
+use nalgebra::{DMatrix, SymmetricEigen};
+
+/// Sum of squared third finite differences / Δt³ of a trajectory of points.
+pub fn jerk_sum<const D: usize>(points: &[[f64; D]], dt: f64) -> f64 {
+    if points.len() < 4 || dt <= 0.0 {
+        return 0.0;
+    }
+    let dt3 = dt * dt * dt;
+    points
+        .windows(4)
+        .map(|w| {
+            (0..D)
+                .map(|i| {
+                    let j = (w[3][i] - 3.0 * w[2][i] + 3.0 * w[1][i] - w[0][i]) / dt3;
+                    j * j
+                })
+                .sum::<f64>()
+        })
+        .sum()
+}
+
+/// Jerk sum of a trajectory of vectors of any (equal) length.
+pub fn jerk_sum_dyn(points: &[Vec<f64>], dt: f64) -> f64 {
+    if points.len() < 4 || dt <= 0.0 {
+        return 0.0;
+    }
+    let dt3 = dt * dt * dt;
+    points
+        .windows(4)
+        .map(|w| {
+            (0..w[0].len())
+                .map(|i| {
+                    let j = (w[3][i] - 3.0 * w[2][i] + 3.0 * w[1][i] - w[0][i]) / dt3;
+                    j * j
+                })
+                .sum::<f64>()
+        })
+        .sum()
+}
+
+/// Mean over points and steps of ‖Δp‖ / Δt; `steps[t][k]` is point k at step t.
+pub fn attention_rate(steps: &[Vec<[f32; 2]>], dt: f64) -> f64 {
+    if steps.len() < 2 || dt <= 0.0 {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    let mut n = 0usize;
+    for w in steps.windows(2) {
+        for (a, b) in w[0].iter().zip(&w[1]) {
+            let dx = (b[0] - a[0]) as f64;
+            let dy = (b[1] - a[1]) as f64;
+            sum += (dx * dx + dy * dy).sqrt() / dt;
+            n += 1;
+        }
+    }
+    if n == 0 { 0.0 } else { sum / n as f64 }
+}
+
+/// Mean and (population) standard deviation; (NaN, NaN) for no values.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// Projects `states` (rows: time, columns: units) onto their first three principal
+/// components (fewer when there are fewer units); returns the projected trajectory and
+/// the fraction of variance each component explains.
+pub fn pca3(states: &[Vec<f32>]) -> (Vec<Vec<f64>>, Vec<f64>) {
+    let t = states.len();
+    let d = states.first().map_or(0, |s| s.len());
+    if t < 2 || d == 0 {
+        return (vec![vec![0.0; d.min(3)]; t], vec![]);
+    }
+    let mut x = DMatrix::<f64>::zeros(t, d);
+    for (i, s) in states.iter().enumerate() {
+        for (j, &v) in s.iter().enumerate() {
+            x[(i, j)] = v as f64;
+        }
+    }
+    let mean = x.row_mean();
+    for mut row in x.row_iter_mut() {
+        row -= &mean;
+    }
+    let cov = (x.transpose() * &x) / (t as f64 - 1.0);
+    let eig = SymmetricEigen::new(cov);
+    let mut order: Vec<usize> = (0..d).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let total: f64 = eig.eigenvalues.iter().map(|v| v.max(0.0)).sum();
+    let k = d.min(3);
+    let comps: Vec<usize> = order.into_iter().take(k).collect();
+    let projected = (0..t)
+        .map(|i| {
+            comps
+                .iter()
+                .map(|&c| {
+                    let v = eig.eigenvectors.column(c);
+                    // A sign convention for reproducible plots: largest loading positive.
+                    let sign = if v.iter().fold(0.0f64, |m, x| if x.abs() > m.abs() { *x } else { m }) < 0.0 { -1.0 } else { 1.0 };
+                    sign * x.row(i).iter().zip(v.iter()).map(|(a, b)| a * b).sum::<f64>()
+                })
+                .collect()
+        })
+        .collect();
+    let explained = comps
+        .iter()
+        .map(|&c| if total > 0.0 { eig.eigenvalues[c].max(0.0) / total } else { 0.0 })
+        .collect();
+    (projected, explained)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cubic_has_constant_jerk() {
+        // p(t) = a t³ → jerk 6a everywhere; finite differences are exact for cubics.
+        let (a, dt) = (0.5, 0.02);
+        let p: Vec<[f64; 3]> = (0..51)
+            .map(|k| {
+                let t = k as f64 * dt;
+                [a * t * t * t, 0.0, -2.0 * a * t * t * t]
+            })
+            .collect();
+        let expect = 48.0 * (36.0 * a * a + 36.0 * 4.0 * a * a);
+        let got = jerk_sum(&p, dt);
+        assert!((got - expect).abs() < 1e-6 * expect, "{got} vs {expect}");
+    }
+
+    #[test]
+    fn minimum_jerk_segment_matches_its_closed_form() {
+        // x = D (10τ³ − 15τ⁴ + 6τ⁵): ∫ jerk² dt = 720 D² / T⁵.
+        let (d, t_total, dt) = (0.3, 2.0, 0.001);
+        let n = (t_total / dt) as usize;
+        let p: Vec<[f64; 1]> = (0..=n)
+            .map(|k| {
+                let tau = k as f64 * dt / t_total;
+                [d * (10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5))]
+            })
+            .collect();
+        let integral = jerk_sum(&p, dt) * dt;
+        let expect = 720.0 * d * d / t_total.powi(5);
+        assert!((integral - expect).abs() < 0.01 * expect, "{integral} vs {expect}");
+        assert_eq!(jerk_sum(&p[..3], dt), 0.0);
+    }
+
+    #[test]
+    fn attention_rate_of_constructed_points() {
+        // Point 0 moves 0.03 right per step, point 1 stands still: mean (0.3 + 0) / 2 /s.
+        let steps: Vec<Vec<[f32; 2]>> = (0..11)
+            .map(|t| vec![[0.1 + 0.03 * t as f32, 0.5], [0.7, 0.7]])
+            .collect();
+        let r = attention_rate(&steps, 0.1);
+        assert!((r - 0.15).abs() < 1e-5, "{r}");
+        assert_eq!(attention_rate(&steps[..1], 0.1), 0.0);
+    }
+
+    #[test]
+    fn pca_finds_the_dominant_direction() {
+        let states: Vec<Vec<f32>> = (0..50)
+            .map(|t| {
+                let s = t as f32 / 10.0;
+                vec![s, 2.0 * s, 0.01 * (t % 2) as f32, 0.0]
+            })
+            .collect();
+        let (proj, explained) = pca3(&states);
+        assert_eq!(proj.len(), 50);
+        assert_eq!(proj[0].len(), 3);
+        assert!(explained[0] > 0.99, "{explained:?}");
+        let (m, s) = mean_std(&[1.0, 3.0]);
+        assert_eq!((m, s), (2.0, 1.0));
+    }
+}

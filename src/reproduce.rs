@@ -1,0 +1,470 @@
+//! `dpl reproduce`: the paper's experiment end to end for tasks × models × seeds —
+//! demonstrations → training → closed-loop evaluation — resumable (a finished stage is
+//! skipped, an interrupted training resumes from its last checkpoint), ending in
+//! `report.md` (Tables II–IV laid out as in the paper, ours beside the paper's),
+//! `results.json`, per-trial CSVs and figures.
+//!
+//! ```text
+//! OUT/data/<task>/                       datasets
+//! OUT/runs/<task>/<model>/seed<k>/       training runs (see crate::training)
+//! OUT/eval/<task>_<model>_seed<k>.json   evaluation reports (+ .csv per trial)
+//! OUT/figures/                           loss curves, predicted images, attention GIFs, PCA
+//! OUT/report.md, OUT/results.json
+//! ```
+
+use crate::Error;
+use crate::eval::{EvalOptions, EvalReport, evaluate, trials_csv};
+use crate::metrics::mean_std;
+use crate::training::{self, ConfigSources, MODEL_FILE, TrainOptions, load_run};
+use dpl_model::{Checkpoint, Variant};
+use dpl_sim::render::{Renderer, RendererConfig};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// How big a reproduction is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Profile {
+    /// For a 2-core CPU machine: 32×32 images, few epochs and trials (about 15 minutes for
+    /// one task and three models).
+    Quick,
+    /// Table I (64×64), 36 trials per task × model, long training: a long CPU run or a GPU.
+    Paper,
+}
+
+/// The sizes of a profile.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProfileSettings {
+    /// Demonstrations per task.
+    pub demos: usize,
+    /// Image side.
+    pub image_size: u32,
+    /// Training epochs.
+    pub epochs: usize,
+    /// Sequences per mini-batch.
+    pub batch_size: usize,
+    /// Learning rate.
+    pub learning_rate: f64,
+    /// Closed-loop trials per task × model × seed.
+    pub trials: usize,
+}
+
+impl Profile {
+    /// The profile's settings.
+    pub fn settings(self) -> ProfileSettings {
+        match self {
+            Self::Quick => ProfileSettings {
+                demos: 24,
+                image_size: 32,
+                epochs: 12,
+                batch_size: 4,
+                learning_rate: 3e-3,
+                trials: 12,
+            },
+            Self::Paper => ProfileSettings {
+                demos: 24,
+                image_size: 64,
+                epochs: 1000,
+                batch_size: 5,
+                learning_rate: 1e-3,
+                trials: 36,
+            },
+        }
+    }
+
+    /// The default tasks.
+    pub fn default_tasks(self) -> Vec<String> {
+        match self {
+            Self::Quick => vec!["drawer".into()],
+            Self::Paper => vec!["picking".into(), "drawer".into(), "door".into()],
+        }
+    }
+}
+
+/// Options of [`reproduce`].
+pub struct ReproduceOptions {
+    /// Profile.
+    pub profile: Profile,
+    /// Tasks (empty: the profile's).
+    pub tasks: Vec<String>,
+    /// Models.
+    pub models: Vec<Variant>,
+    /// Training seeds.
+    pub seeds: usize,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Progress lines.
+    pub log: Box<dyn Fn(&str)>,
+}
+
+impl std::fmt::Debug for ReproduceOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ReproduceOptions")
+            .field("profile", &self.profile)
+            .field("tasks", &self.tasks)
+            .field("models", &self.models)
+            .field("seeds", &self.seeds)
+            .field("out", &self.out)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The paper's Tables II, III, IV: (model, [picking, drawer, door]) — success %, jerk
+/// mean ± std, attention rate mean ± std.
+const PAPER_SUCCESS: [[f64; 3]; 3] = [[83.3, 13.8, 86.7], [55.5, 61.1, 86.1], [88.8, 83.3, 100.0]];
+const PAPER_JERK: [[(f64, f64); 3]; 3] = [
+    [(70.3, 6.4), (242.0, 23.2), (79.7, 2.1)],
+    [(66.9, 5.3), (194.3, 4.3), (78.9, 3.2)],
+    [(65.1, 5.3), (161.9, 4.8), (71.7, 3.2)],
+];
+const PAPER_ATTENTION: [[(f64, f64); 3]; 3] = [
+    [(0.60, 0.01), (1.79, 0.13), (0.95, 0.05)],
+    [(0.60, 0.01), (1.15, 0.81), (0.80, 0.05)],
+    [(0.40, 0.05), (0.71, 0.05), (0.80, 0.05)],
+];
+
+fn paper_index(task: &str) -> Option<usize> {
+    ["picking", "drawer", "door"].iter().position(|t| *t == task)
+}
+
+fn model_index(v: Variant) -> usize {
+    match v {
+        Variant::Single => 0,
+        Variant::Separate => 1,
+        Variant::SensoryUnion => 2,
+    }
+}
+
+/// One cell of the result tables: a task × model over seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    /// Task.
+    pub task: String,
+    /// Model.
+    pub model: String,
+    /// Success rate per seed (%).
+    pub success: Vec<f64>,
+    /// Mean jerk per seed.
+    pub jerk: Vec<f64>,
+    /// Mean attention rate per seed.
+    pub attention: Vec<f64>,
+    /// Demonstrator jerk (reference).
+    pub demo_jerk: f64,
+    /// Epochs trained.
+    pub epochs: usize,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn finished(run: &Path, epochs: usize) -> bool {
+    Checkpoint::load(&run.join(training::LAST_FILE)).is_ok_and(|c| c.meta.epoch >= epochs)
+        && run.join(MODEL_FILE).exists()
+}
+
+/// Runs the pipeline; returns the report's path and a one-line summary.
+pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
+    let settings = options.profile.settings();
+    let tasks = if options.tasks.is_empty() {
+        options.profile.default_tasks()
+    } else {
+        options.tasks.clone()
+    };
+    for t in &tasks {
+        dpl_tasks::task(t)?;
+    }
+    if options.models.is_empty() || options.seeds == 0 {
+        return Err(Error::Run("reproduce needs at least one model and one seed".into()));
+    }
+    let out = &options.out;
+    let figures = out.join("figures");
+    std::fs::create_dir_all(&figures).map_err(io(&figures))?;
+    let eval_dir = out.join("eval");
+    std::fs::create_dir_all(&eval_dir).map_err(io(&eval_dir))?;
+    let log = &options.log;
+    let started = std::time::Instant::now();
+    let mut cells = Vec::new();
+    for task_name in &tasks {
+        let task = dpl_tasks::task(task_name)?;
+        let data = out.join("data").join(task.name());
+        if data.join("manifest.json").exists() {
+            log(&format!("[{task_name}] demos: done ({})", data.display()));
+        } else {
+            log(&format!("[{task_name}] demos: generating {}", settings.demos));
+            let mut renderer = Renderer::new(RendererConfig::default())?;
+            crate::datasets::generate_dataset(
+                task.as_ref(),
+                settings.demos,
+                0,
+                settings.image_size,
+                &mut renderer,
+                &data,
+                false,
+                |_| {},
+            )?;
+        }
+        for &variant in &options.models {
+            let mut cell = Cell {
+                task: task.name().into(),
+                model: variant.name().into(),
+                success: vec![],
+                jerk: vec![],
+                attention: vec![],
+                demo_jerk: f64::NAN,
+                epochs: 0,
+            };
+            for seed in 0..options.seeds {
+                let run = out
+                    .join("runs")
+                    .join(task.name())
+                    .join(variant.name())
+                    .join(format!("seed{seed}"));
+                let tag = format!("[{task_name} ({}) seed {seed}]", variant.name());
+                if finished(&run, settings.epochs) {
+                    log(&format!("{tag} train: done"));
+                } else {
+                    let resume = run.join(training::LAST_FILE).exists();
+                    log(&format!(
+                        "{tag} train: {} epochs{}",
+                        settings.epochs,
+                        if resume { " (resuming)" } else { "" }
+                    ));
+                    let summary = training::train(
+                        &TrainOptions {
+                            data: data.clone(),
+                            out: run.clone(),
+                            sources: ConfigSources {
+                                file: None,
+                                variant: if resume { None } else { Some(variant) },
+                                epochs: Some(settings.epochs),
+                                set: if resume {
+                                    vec![]
+                                } else {
+                                    vec![
+                                        format!("train.seed={seed}"),
+                                        format!("train.batch_size={}", settings.batch_size),
+                                        format!("train.learning_rate={}", settings.learning_rate),
+                                    ]
+                                },
+                            },
+                            resume,
+                        },
+                        &dpl_model::burn::prelude::Device::default().autodiff(),
+                        |p| {
+                            log(&format!(
+                                "{tag} epoch {}/{}: loss {:.4}{} ({:.1} s)",
+                                p.log.epoch,
+                                p.epochs,
+                                p.log.train.total,
+                                p.log.validation.map_or(String::new(), |v| format!(", validation {:.4}", v.total)),
+                                p.seconds
+                            ));
+                        },
+                    )?;
+                    log(&format!("{tag} train: {:.1} frames/s", summary.frames_per_second));
+                }
+                let stem = format!("{}_{}_seed{seed}", task.name(), variant.name());
+                let json = eval_dir.join(format!("{stem}.json"));
+                let report: EvalReport = if let Some(r) = std::fs::read_to_string(&json)
+                    .ok()
+                    .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                    .and_then(|v| cached_report(&v))
+                {
+                    log(&format!("{tag} eval: done"));
+                    r
+                } else {
+                    log(&format!("{tag} eval: {} trials", settings.trials));
+                    let ckpt = load_run(&run)?;
+                    let first = seed == 0;
+                    let gif = figures.join(format!("{stem}_trials"));
+                    if first {
+                        std::fs::create_dir_all(&gif).map_err(io(&gif))?;
+                    }
+                    let r = evaluate(
+                        &ckpt,
+                        task.name(),
+                        &EvalOptions {
+                            trials: settings.trials,
+                            seed: 1000 + seed as u64,
+                            pca_dir: first.then(|| figures.clone()),
+                            gif_dir: None,
+                            ..EvalOptions::default()
+                        },
+                    )?;
+                    std::fs::write(
+                        &json,
+                        serde_json::to_string_pretty(&r).map_err(|e| Error::Run(e.to_string()))?,
+                    )
+                    .map_err(io(&json))?;
+                    let csv = eval_dir.join(format!("{stem}.csv"));
+                    std::fs::write(&csv, trials_csv(&r)).map_err(io(&csv))?;
+                    if first {
+                        // Figures: loss curve, open-loop predictions, one attention GIF.
+                        let _ = std::fs::copy(run.join("loss.png"), figures.join(format!("{stem}_loss.png")));
+                        crate::predict::predict(
+                            &ckpt,
+                            &data,
+                            dpl_tasks::Split::Validation,
+                            1,
+                            &figures.join(format!("{stem}_predictions")),
+                        )?;
+                        evaluate(
+                            &ckpt,
+                            task.name(),
+                            &EvalOptions {
+                                trials: 1,
+                                seed: 1000 + seed as u64,
+                                gif_dir: Some(gif),
+                                ..EvalOptions::default()
+                            },
+                        )?;
+                    }
+                    log(&format!(
+                        "{tag} eval: success {:.1}%, jerk {:.1}, attention {:.3}",
+                        100.0 * r.success_rate,
+                        r.jerk.mean,
+                        r.attention_rate.mean
+                    ));
+                    r
+                };
+                cell.success.push(100.0 * report.success_rate);
+                cell.jerk.push(report.jerk.mean);
+                cell.attention.push(report.attention_rate.mean);
+                cell.demo_jerk = report.demo_jerk.mean;
+                cell.epochs = report.epochs;
+            }
+            cells.push(cell);
+        }
+    }
+    let report = render_report(options, &settings, &tasks, &cells, started.elapsed().as_secs_f64());
+    let path = out.join("report.md");
+    std::fs::write(&path, &report).map_err(io(&path))?;
+    let results = out.join("results.json");
+    let json = serde_json::json!({
+        "profile": format!("{:?}", options.profile).to_lowercase(),
+        "settings": {
+            "demos": settings.demos, "image_size": settings.image_size, "epochs": settings.epochs,
+            "batch_size": settings.batch_size, "learning_rate": settings.learning_rate, "trials": settings.trials,
+        },
+        "cells": cells,
+    });
+    std::fs::write(&results, serde_json::to_string_pretty(&json).map_err(|e| Error::Run(e.to_string()))?)
+        .map_err(io(&results))?;
+    Ok(format!(
+        "report in {} ({:.0} s)",
+        path.display(),
+        started.elapsed().as_secs_f64()
+    ))
+}
+
+/// Reads back the fields of a saved report that the tables need.
+fn cached_report(v: &serde_json::Value) -> Option<EvalReport> {
+    let stat = |k: &str| -> Option<crate::eval::Stat> {
+        Some(crate::eval::Stat {
+            mean: v[k]["mean"].as_f64().unwrap_or(f64::NAN),
+            std: v[k]["std"].as_f64().unwrap_or(f64::NAN),
+        })
+    };
+    Some(EvalReport {
+        task: v["task"].as_str()?.to_string(),
+        model: v["model"].as_str()?.to_string(),
+        epochs: v["epochs"].as_u64()? as usize,
+        seed: v["seed"].as_u64()?,
+        trials: vec![],
+        success_rate: v["success_rate"].as_f64()?,
+        jerk: stat("jerk")?,
+        attention_rate: stat("attention_rate")?,
+        demo_jerk: stat("demo_jerk")?,
+        failures: Default::default(),
+        pca: vec![],
+        wall_seconds: v["wall_seconds"].as_f64().unwrap_or(0.0),
+        realtime_factor: v["realtime_factor"].as_f64().unwrap_or(0.0),
+    })
+}
+
+fn pm(values: &[f64], digits: usize) -> String {
+    let (m, s) = mean_std(values);
+    if values.len() > 1 {
+        format!("{m:.digits$} ± {s:.digits$}")
+    } else {
+        format!("{m:.digits$}")
+    }
+}
+
+fn render_report(
+    options: &ReproduceOptions,
+    s: &ProfileSettings,
+    tasks: &[String],
+    cells: &[Cell],
+    seconds: f64,
+) -> String {
+    let mut r = String::new();
+    let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", options.profile);
+    let _ = writeln!(
+        r,
+        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}); {} closed-loop trials per task × model × seed; {} seed(s). Wall time {:.0} s.\n",
+        s.demos, s.image_size, s.image_size, s.epochs, s.batch_size, s.learning_rate, s.trials, options.seeds, seconds
+    );
+    let _ = writeln!(
+        r,
+        "Ours: mean over seeds (± std over seeds when there are several). Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
+    );
+    let header = |r: &mut String, title: &str| {
+        let _ = writeln!(r, "## {title}\n");
+        let mut h = String::from("| Model |");
+        let mut line = String::from("|---|");
+        for t in tasks {
+            let _ = write!(h, " {t} (ours) | {t} (paper) |");
+            line.push_str("---|---|");
+        }
+        let _ = writeln!(r, "{h}\n{line}");
+    };
+    let cell_of = |task: &str, model: Variant| cells.iter().find(|c| c.task == task && c.model == model.name());
+    let tables: [(&str, usize); 3] = [
+        ("Table II — task success rate [%]", 0),
+        ("Table III — sum of squared jerk [m²/s⁶]", 1),
+        ("Table IV — attention time-varying rate [1/s]", 2),
+    ];
+    for (title, which) in tables {
+        header(&mut r, title);
+        for &m in &options.models {
+            let label = if m == Variant::SensoryUnion { "(iii): ours".to_string() } else { format!("({})", m.name()) };
+            let mut row = format!("| {label} |");
+            for t in tasks {
+                let ours = cell_of(t, m).map_or("–".to_string(), |c| match which {
+                    0 => pm(&c.success, 1),
+                    1 => pm(&c.jerk, 1),
+                    _ => pm(&c.attention, 3),
+                });
+                let paper = paper_index(t).map_or("–".to_string(), |ti| {
+                    let mi = model_index(m);
+                    match which {
+                        0 => format!("{:.1}", PAPER_SUCCESS[mi][ti]),
+                        1 => format!("{} ± {}", PAPER_JERK[mi][ti].0, PAPER_JERK[mi][ti].1),
+                        _ => format!("{:.2} ± {:.2}", PAPER_ATTENTION[mi][ti].0, PAPER_ATTENTION[mi][ti].1),
+                    }
+                });
+                let _ = write!(row, " {ours} | {paper} |");
+            }
+            let _ = writeln!(r, "{row}");
+        }
+        if which == 1 {
+            let mut row = String::from("| scripted demonstrations |");
+            for t in tasks {
+                let d = cells.iter().find(|c| &c.task == t).map_or(f64::NAN, |c| c.demo_jerk);
+                let _ = write!(row, " {d:.1} | – |");
+            }
+            let _ = writeln!(r, "{row}");
+        }
+        let _ = writeln!(r);
+    }
+    let _ = writeln!(
+        r,
+        "Figures in `figures/`: loss curves (`*_loss.png`), open-loop predictions (`*_predictions/`), a closed-loop GIF with attention points beside the bird's-eye view (`*_trials/`), PCA of hidden states (`pca_*.png`). Per-trial results in `eval/*.csv`."
+    );
+    r
+}

@@ -1,0 +1,244 @@
+//! Closed-loop rollouts: a trained policy drives the simulated Panda.
+//!
+//! Physics runs at its fixed step, the sensors at 50 Hz and the model at 10 Hz: at every
+//! control instant the task camera is rendered and the model observes (image, measured
+//! joints, torques, the last command — the same signals the demonstrations recorded), and
+//! its predicted command becomes the joint targets until the next control instant. The
+//! gripper follows the predicted gripper command through a hysteresis: it closes when the
+//! normalised command falls below 0.3 and opens when it rises above 0.7 (eipl's
+//! thresholds). An episode ends at success, at the task's time limit, at a physics blow-up
+//! or when the model produces a non-finite value.
+
+use crate::Error;
+use crate::metrics::{attention_rate, jerk_sum};
+use crate::predict::{draw_points, upscale};
+use crate::scene::CameraKind;
+use dpl_model::{Policy, RawObservation};
+use dpl_robots::panda;
+use dpl_sim::render::Renderer;
+use dpl_tasks::{Placement, Task};
+use image::RgbImage;
+use serde::Serialize;
+
+/// Normalised gripper command below which the gripper closes.
+pub const GRIPPER_CLOSE: f32 = 0.3;
+/// Normalised gripper command above which the gripper opens.
+pub const GRIPPER_OPEN: f32 = 0.7;
+
+/// Options of a rollout.
+#[derive(Debug, Clone, Copy)]
+pub struct RolloutOptions {
+    /// Record the side-by-side frames (task view with attention points | bird's-eye view).
+    pub frames: bool,
+    /// Keep every hidden state (for PCA).
+    pub hidden: bool,
+    /// Input mixing α (1 = fully observed).
+    pub alpha: f64,
+}
+
+impl Default for RolloutOptions {
+    fn default() -> Self {
+        Self {
+            frames: false,
+            hidden: false,
+            alpha: 1.0,
+        }
+    }
+}
+
+/// Why an episode failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Failure {
+    /// The time limit passed without success.
+    Timeout,
+    /// Non-finite or runaway physics.
+    BlowUp,
+    /// The model produced NaN or infinity.
+    NanOutput,
+}
+
+impl Failure {
+    /// Name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Timeout => "timeout",
+            Self::BlowUp => "blow-up",
+            Self::NanOutput => "nan-output",
+        }
+    }
+}
+
+/// One closed-loop trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trial {
+    /// Trial index.
+    pub index: usize,
+    /// Seed of the scene.
+    pub seed: u64,
+    /// Prop offset in the placement square (m).
+    pub offset: [f64; 2],
+    /// Whether the task succeeded.
+    pub success: bool,
+    /// The task's progress measure at the end (0 … 1).
+    pub progress: f64,
+    /// Simulated seconds.
+    pub duration: f64,
+    /// Why it failed.
+    pub failure: Option<Failure>,
+    /// Jerk sum of the TCP at 50 Hz (m²/s⁶).
+    pub jerk: f64,
+    /// Attention time-varying rate (1/s).
+    pub attention_rate: f64,
+    /// Model steps taken.
+    pub model_steps: usize,
+    /// Hidden states per model step, per cell (only with [`RolloutOptions::hidden`]).
+    #[serde(skip)]
+    pub hidden: Vec<Vec<Vec<f32>>>,
+    /// Recorded frames (only with [`RolloutOptions::frames`]).
+    #[serde(skip)]
+    pub frames: Vec<RgbImage>,
+}
+
+/// Runs one closed-loop trial of `policy` on `task` at `placement`.
+pub fn rollout(
+    task: &dyn Task,
+    placement: &Placement,
+    index: usize,
+    seed: u64,
+    policy: &mut Policy,
+    renderer: &mut Renderer,
+    options: RolloutOptions,
+) -> Result<Trial, Error> {
+    let mut scene = task.build(placement, seed)?;
+    policy.reset();
+    policy.set_mixing(options.alpha)?;
+    let size = policy.image_size() as u32;
+    let camera = task.camera(size);
+    let birdseye = CameraKind::Birdseye.camera_for(Some(task), 192);
+    let chain = scene
+        .panda
+        .tree()
+        .chain_to(panda::TCP_FRAME)
+        .map_err(|e| Error::Run(format!("panda: {e}")))?;
+    let limits: Vec<(f64, f64)> = chain
+        .movable
+        .iter()
+        .map(|&j| {
+            let l = scene.panda.tree().joints[j].limits;
+            (l.lower + 1e-4, l.upper - 1e-4)
+        })
+        .collect();
+    let sensor_dt = scene.world.dt() * scene.world.clock().steps_per_sensor() as f64;
+    let control_dt = sensor_dt * scene.world.clock().sensors_per_control() as f64;
+    let grip = &policy.normalization().commands;
+    let (closed_width, open_width) = (grip.min[7], grip.max[7]);
+    let mut gripper_open = true;
+    let mut tcp: Vec<[f64; 3]> = Vec::new();
+    let mut points: Vec<Vec<[f32; 2]>> = Vec::new();
+    let mut hidden = Vec::new();
+    let mut frames = Vec::new();
+    let mut failure = None;
+    let mut success = false;
+    let push_tcp = |scene: &dpl_tasks::TaskScene, tcp: &mut Vec<[f64; 3]>| {
+        let p = scene.panda.tcp_pose().translation.vector;
+        tcp.push([p.x, p.y, p.z]);
+    };
+    push_tcp(&scene, &mut tcp);
+    let mut control_due = true;
+    loop {
+        if control_due {
+            if task.success(&scene) {
+                success = true;
+                break;
+            }
+            if scene.world.time() >= task.time_limit() - 1e-9 {
+                failure = Some(Failure::Timeout);
+                break;
+            }
+            let (m, c, t) = match scene.panda.sensors() {
+                Some(s) => (s.measured, s.commanded, s.torques),
+                None => (
+                    scene.panda.measured(),
+                    scene.panda.commanded(),
+                    scene.panda.step_torques(),
+                ),
+            };
+            let f = |v: [f64; 8]| v.map(|x| x as f32);
+            let (m, c, t) = (f(m), f(c), f(t));
+            let frame = renderer.render(&scene.world, &camera)?;
+            let out = match policy.step(&RawObservation {
+                image: frame.as_raw(),
+                commands: &c,
+                joints: &m,
+                torques: &t,
+            }) {
+                Ok(o) => o,
+                Err(dpl_model::policy::PolicyError::NonFiniteOutput(_)) => {
+                    failure = Some(Failure::NanOutput);
+                    break;
+                }
+                Err(e) => return Err(e.into()),
+            };
+            points.push(out.points_encoded.clone());
+            if options.hidden {
+                hidden.push(out.hidden.clone());
+            }
+            if options.frames {
+                let scale = 192 / size.max(1);
+                let mut view = upscale(frame.as_raw(), size as usize, scale.max(1));
+                draw_points(&mut view, &out.points_encoded, false);
+                draw_points(&mut view, &out.points_predicted, true);
+                let bird = renderer.render(&scene.world, &birdseye)?.to_image();
+                let mut pair = RgbImage::new(view.width() + bird.width(), bird.height().max(view.height()));
+                image::imageops::replace(&mut pair, &view, 0, 0);
+                image::imageops::replace(&mut pair, &bird, view.width() as i64, 0);
+                frames.push(pair);
+            }
+            let mut q = [0.0; 7];
+            for (i, v) in q.iter_mut().enumerate() {
+                *v = (out.commands[i] as f64).clamp(limits[i].0, limits[i].1);
+            }
+            scene
+                .panda
+                .command_joints(&q)
+                .map_err(|e| Error::Run(format!("joint command: {e}")))?;
+            let g = out.commands_normalized[7];
+            if gripper_open && g < GRIPPER_CLOSE {
+                gripper_open = false;
+            } else if !gripper_open && g > GRIPPER_OPEN {
+                gripper_open = true;
+            }
+            let width = if gripper_open { open_width } else { closed_width };
+            scene
+                .panda
+                .command_gripper(width)
+                .map_err(|e| Error::Run(format!("gripper command: {e}")))?;
+        }
+        let tick = scene.world.step_with(&mut scene.panda);
+        if tick.sensor {
+            push_tcp(&scene, &mut tcp);
+            if scene.world.find_blow_up(50.0).is_some()
+                || tcp.last().is_some_and(|p| p.iter().any(|v| !v.is_finite()))
+            {
+                failure = Some(Failure::BlowUp);
+                break;
+            }
+        }
+        control_due = tick.control;
+    }
+    Ok(Trial {
+        index,
+        seed,
+        offset: [placement.dx, placement.dy],
+        success,
+        progress: task.progress(&scene),
+        duration: scene.world.time(),
+        failure,
+        jerk: jerk_sum(&tcp, sensor_dt),
+        attention_rate: attention_rate(&points, control_dt),
+        model_steps: points.len(),
+        hidden,
+        frames,
+    })
+}
