@@ -10,6 +10,7 @@ use std::path::Path;
 
 /// Generates `num` demonstrations of `task` from `seed` with `image_size` images and writes
 /// them to `dir` (refused when `dir` exists, unless `force`). Returns the demonstrations.
+#[allow(clippy::too_many_arguments)]
 pub fn generate_dataset(
     task: &dyn Task,
     num: usize,
@@ -21,7 +22,9 @@ pub fn generate_dataset(
     progress: impl FnMut(usize),
 ) -> Result<Vec<Demo>, Error> {
     if num == 0 {
-        return Err(Error::Run("the number of demonstrations must be > 0".into()));
+        return Err(Error::Run(
+            "the number of demonstrations must be > 0".into(),
+        ));
     }
     if dir.exists() && !force {
         return Err(Error::Run(format!(

@@ -94,6 +94,8 @@ pub struct EvalReport {
     pub jerk: Stat,
     /// Attention time-varying rate (1/s) over trials.
     pub attention_rate: Stat,
+    /// Joint-space distance to the scripted demonstration (rad) over trials.
+    pub tracking_error: Stat,
     /// The scripted demonstrator's jerk at the same placements (m²/s⁶).
     pub demo_jerk: Stat,
     /// Failure reasons and their counts.
@@ -107,7 +109,11 @@ pub struct EvalReport {
 }
 
 /// Evaluates a checkpoint on `task` (which must be the task it was trained on).
-pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Result<EvalReport, Error> {
+pub fn evaluate(
+    ckpt: &Checkpoint,
+    task_name: &str,
+    options: &EvalOptions,
+) -> Result<EvalReport, Error> {
     let task = dpl_tasks::task(task_name)?;
     if ckpt.meta.task.name != task.name() {
         return Err(Error::Run(format!(
@@ -119,11 +125,16 @@ pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Re
     if options.trials == 0 {
         return Err(Error::Run("--trials must be at least 1".into()));
     }
-    let placements = task
-        .placements()?
-        .evaluation(options.trials, options.seed, options.range_scale);
+    let placements =
+        task.placements()?
+            .evaluation(options.trials, options.seed, options.range_scale);
     let seeds: Vec<u64> = (0..options.trials)
-        .map(|i| options.seed.wrapping_mul(1_000_003).wrapping_add(i as u64 + 1))
+        .map(|i| {
+            options
+                .seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add(i as u64 + 1)
+        })
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads.unwrap_or(0))
@@ -143,7 +154,8 @@ pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Re
                     ))
                 },
                 |state, i| {
-                    let (renderer, policy) = state.as_mut().map_err(|e| Error::Run(e.to_string()))?;
+                    let (renderer, policy) =
+                        state.as_mut().map_err(|e| Error::Run(e.to_string()))?;
                     let ro = RolloutOptions {
                         frames: options.gif_dir.is_some(),
                         hidden: i == 0 && options.pca_dir.is_some(),
@@ -167,16 +179,30 @@ pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Re
     let mut trials = results.into_iter().collect::<Result<Vec<_>, _>>()?;
     trials.sort_by_key(|t| t.index);
     // The scripted demonstrator at the same placements: the jerk reference.
-    let demo_jerk: Vec<f64> = pool.install(|| {
+    // Per trial: (jerk, joints at 50 Hz, sample period) of the scripted demonstration.
+    type DemoRef = Option<(f64, Vec<[f32; 8]>, f64)>;
+    let demos: Vec<DemoRef> = pool.install(|| {
         (0..options.trials)
             .into_par_iter()
-            .filter_map(|i| {
-                let (_, rec, _) = run_demo(task_ref, &placements[i], seeds[i], DemoOptions::default()).ok()?;
-                let p: Vec<[f64; 3]> = rec.tcp.iter().map(|t| [t[0] as f64, t[1] as f64, t[2] as f64]).collect();
-                Some(jerk_sum(&p, rec.dt))
+            .map(|i| {
+                let (_, rec, _) =
+                    run_demo(task_ref, &placements[i], seeds[i], DemoOptions::default()).ok()?;
+                let p: Vec<[f64; 3]> = rec
+                    .tcp
+                    .iter()
+                    .map(|t| [t[0] as f64, t[1] as f64, t[2] as f64])
+                    .collect();
+                Some((jerk_sum(&p, rec.dt), rec.joints, rec.dt))
             })
             .collect()
     });
+    let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
+    for (t, demo) in trials.iter_mut().zip(&demos) {
+        if let Some((_, q, dt)) = demo {
+            t.tracking_error = tracking_error(&t.joints, q, control_dt, *dt);
+        }
+    }
+    let demo_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.0).collect();
     let mut failures = BTreeMap::new();
     for t in &trials {
         if let Some(f) = t.failure {
@@ -195,7 +221,11 @@ pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Re
             let series = (0..proj.first().map_or(0, |p| p.len()))
                 .map(|k| Series {
                     name: format!("pc{}", k + 1),
-                    points: proj.iter().enumerate().map(|(t, p)| (t as f64 * dt, p[k])).collect(),
+                    points: proj
+                        .iter()
+                        .enumerate()
+                        .map(|(t, p)| (t as f64 * dt, p[k]))
+                        .collect(),
                 })
                 .collect();
             let plot = LinePlot {
@@ -205,10 +235,12 @@ pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Re
                 series,
             };
             let path = dir.join(format!("pca_{}_{name}.png", ckpt.meta.model.variant.name()));
-            plot.render(640, 400).save(&path).map_err(|e| Error::Image {
-                path: path.clone(),
-                message: e.to_string(),
-            })?;
+            plot.render(640, 400)
+                .save(&path)
+                .map_err(|e| Error::Image {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?;
             pca.push(PcaSummary {
                 cell: name.clone(),
                 jerk,
@@ -226,6 +258,13 @@ pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Re
         success_rate: successes as f64 / trials.len() as f64,
         jerk: Stat::of(&trials.iter().map(|t| t.jerk).collect::<Vec<_>>()),
         attention_rate: Stat::of(&trials.iter().map(|t| t.attention_rate).collect::<Vec<_>>()),
+        tracking_error: Stat::of(
+            &trials
+                .iter()
+                .map(|t| t.tracking_error)
+                .filter(|v| v.is_finite())
+                .collect::<Vec<_>>(),
+        ),
         demo_jerk: Stat::of(&demo_jerk),
         failures,
         pca,
@@ -235,12 +274,34 @@ pub fn evaluate(ckpt: &Checkpoint, task_name: &str, options: &EvalOptions) -> Re
     })
 }
 
+/// Mean over the model steps of ‖q(k·Δt_model) − q_demo(k·Δt_model)‖ over the arm joints;
+/// the demonstration holds its last sample after it ends.
+pub fn tracking_error(trial: &[[f32; 7]], demo: &[[f32; 8]], control_dt: f64, demo_dt: f64) -> f64 {
+    if trial.is_empty() || demo.is_empty() {
+        return f64::NAN;
+    }
+    let sum: f64 = trial
+        .iter()
+        .enumerate()
+        .map(|(k, q)| {
+            let i = ((k as f64 * control_dt / demo_dt).round() as usize).min(demo.len() - 1);
+            (0..7)
+                .map(|j| ((q[j] - demo[i][j]) as f64).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .sum();
+    sum / trial.len() as f64
+}
+
 /// Per-trial CSV rows.
 pub fn trials_csv(report: &EvalReport) -> String {
-    let mut s = String::from("task,model,trial,seed,dx,dy,success,progress,duration,failure,jerk,attention_rate\n");
+    let mut s = String::from(
+        "task,model,trial,seed,dx,dy,success,progress,duration,failure,jerk,attention_rate,tracking_error\n",
+    );
     for t in &report.trials {
         s.push_str(&format!(
-            "{},{},{},{},{:.4},{:.4},{},{:.4},{:.2},{},{:.6},{:.6}\n",
+            "{},{},{},{},{:.4},{:.4},{},{:.4},{:.2},{},{:.6},{:.6},{:.5}\n",
             report.task,
             report.model,
             t.index,
@@ -252,7 +313,8 @@ pub fn trials_csv(report: &EvalReport) -> String {
             t.duration,
             t.failure.map_or("", |f| f.name()),
             t.jerk,
-            t.attention_rate
+            t.attention_rate,
+            t.tracking_error
         ));
     }
     s

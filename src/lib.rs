@@ -36,7 +36,7 @@ pub enum Error {
     Policy(#[from] dpl_model::policy::PolicyError),
     /// A task problem.
     #[error(transparent)]
-    Task(#[from] dpl_tasks::TaskError),
+    Task(Box<dpl_tasks::TaskError>),
     /// A bad configuration.
     #[error("{path}: {message}")]
     Config {
@@ -67,4 +67,10 @@ pub enum Error {
     /// A run-level problem (wrong directory, wrong task…).
     #[error("{0}")]
     Run(String),
+}
+
+impl From<dpl_tasks::TaskError> for Error {
+    fn from(e: dpl_tasks::TaskError) -> Self {
+        Self::Task(Box::new(e))
+    }
 }

@@ -113,15 +113,34 @@ pub fn pca3(states: &[Vec<f32>]) -> (Vec<Vec<f64>>, Vec<f64>) {
                 .map(|&c| {
                     let v = eig.eigenvectors.column(c);
                     // A sign convention for reproducible plots: largest loading positive.
-                    let sign = if v.iter().fold(0.0f64, |m, x| if x.abs() > m.abs() { *x } else { m }) < 0.0 { -1.0 } else { 1.0 };
-                    sign * x.row(i).iter().zip(v.iter()).map(|(a, b)| a * b).sum::<f64>()
+                    let sign = if v
+                        .iter()
+                        .fold(0.0f64, |m, x| if x.abs() > m.abs() { *x } else { m })
+                        < 0.0
+                    {
+                        -1.0
+                    } else {
+                        1.0
+                    };
+                    sign * x
+                        .row(i)
+                        .iter()
+                        .zip(v.iter())
+                        .map(|(a, b)| a * b)
+                        .sum::<f64>()
                 })
                 .collect()
         })
         .collect();
     let explained = comps
         .iter()
-        .map(|&c| if total > 0.0 { eig.eigenvalues[c].max(0.0) / total } else { 0.0 })
+        .map(|&c| {
+            if total > 0.0 {
+                eig.eigenvalues[c].max(0.0) / total
+            } else {
+                0.0
+            }
+        })
         .collect();
     (projected, explained)
 }
@@ -158,7 +177,10 @@ mod tests {
             .collect();
         let integral = jerk_sum(&p, dt) * dt;
         let expect = 720.0 * d * d / t_total.powi(5);
-        assert!((integral - expect).abs() < 0.01 * expect, "{integral} vs {expect}");
+        assert!(
+            (integral - expect).abs() < 0.01 * expect,
+            "{integral} vs {expect}"
+        );
         assert_eq!(jerk_sum(&p[..3], dt), 0.0);
     }
 

@@ -56,8 +56,8 @@ impl Profile {
             Self::Quick => ProfileSettings {
                 demos: 24,
                 image_size: 32,
-                epochs: 12,
-                batch_size: 4,
+                epochs: 8,
+                batch_size: 2,
                 learning_rate: 3e-3,
                 trials: 12,
             },
@@ -124,7 +124,9 @@ const PAPER_ATTENTION: [[(f64, f64); 3]; 3] = [
 ];
 
 fn paper_index(task: &str) -> Option<usize> {
-    ["picking", "drawer", "door"].iter().position(|t| *t == task)
+    ["picking", "drawer", "door"]
+        .iter()
+        .position(|t| *t == task)
 }
 
 fn model_index(v: Variant) -> usize {
@@ -178,7 +180,9 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         dpl_tasks::task(t)?;
     }
     if options.models.is_empty() || options.seeds == 0 {
-        return Err(Error::Run("reproduce needs at least one model and one seed".into()));
+        return Err(Error::Run(
+            "reproduce needs at least one model and one seed".into(),
+        ));
     }
     let out = &options.out;
     let figures = out.join("figures");
@@ -194,7 +198,10 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         if data.join("manifest.json").exists() {
             log(&format!("[{task_name}] demos: done ({})", data.display()));
         } else {
-            log(&format!("[{task_name}] demos: generating {}", settings.demos));
+            log(&format!(
+                "[{task_name}] demos: generating {}",
+                settings.demos
+            ));
             let mut renderer = Renderer::new(RendererConfig::default())?;
             crate::datasets::generate_dataset(
                 task.as_ref(),
@@ -260,12 +267,18 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                                 p.log.epoch,
                                 p.epochs,
                                 p.log.train.total,
-                                p.log.validation.map_or(String::new(), |v| format!(", validation {:.4}", v.total)),
+                                p.log.validation.map_or(String::new(), |v| format!(
+                                    ", validation {:.4}",
+                                    v.total
+                                )),
                                 p.seconds
                             ));
                         },
                     )?;
-                    log(&format!("{tag} train: {:.1} frames/s", summary.frames_per_second));
+                    log(&format!(
+                        "{tag} train: {:.1} frames/s",
+                        summary.frames_per_second
+                    ));
                 }
                 let stem = format!("{}_{}_seed{seed}", task.name(), variant.name());
                 let json = eval_dir.join(format!("{stem}.json"));
@@ -304,7 +317,10 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                     std::fs::write(&csv, trials_csv(&r)).map_err(io(&csv))?;
                     if first {
                         // Figures: loss curve, open-loop predictions, one attention GIF.
-                        let _ = std::fs::copy(run.join("loss.png"), figures.join(format!("{stem}_loss.png")));
+                        let _ = std::fs::copy(
+                            run.join("loss.png"),
+                            figures.join(format!("{stem}_loss.png")),
+                        );
                         crate::predict::predict(
                             &ckpt,
                             &data,
@@ -340,7 +356,13 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
             cells.push(cell);
         }
     }
-    let report = render_report(options, &settings, &tasks, &cells, started.elapsed().as_secs_f64());
+    let report = render_report(
+        options,
+        &settings,
+        &tasks,
+        &cells,
+        started.elapsed().as_secs_f64(),
+    );
     let path = out.join("report.md");
     std::fs::write(&path, &report).map_err(io(&path))?;
     let results = out.join("results.json");
@@ -352,8 +374,11 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         },
         "cells": cells,
     });
-    std::fs::write(&results, serde_json::to_string_pretty(&json).map_err(|e| Error::Run(e.to_string()))?)
-        .map_err(io(&results))?;
+    std::fs::write(
+        &results,
+        serde_json::to_string_pretty(&json).map_err(|e| Error::Run(e.to_string()))?,
+    )
+    .map_err(io(&results))?;
     Ok(format!(
         "report in {} ({:.0} s)",
         path.display(),
@@ -378,6 +403,7 @@ fn cached_report(v: &serde_json::Value) -> Option<EvalReport> {
         success_rate: v["success_rate"].as_f64()?,
         jerk: stat("jerk")?,
         attention_rate: stat("attention_rate")?,
+        tracking_error: stat("tracking_error")?,
         demo_jerk: stat("demo_jerk")?,
         failures: Default::default(),
         pca: vec![],
@@ -407,7 +433,15 @@ fn render_report(
     let _ = writeln!(
         r,
         "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}); {} closed-loop trials per task × model × seed; {} seed(s). Wall time {:.0} s.\n",
-        s.demos, s.image_size, s.image_size, s.epochs, s.batch_size, s.learning_rate, s.trials, options.seeds, seconds
+        s.demos,
+        s.image_size,
+        s.image_size,
+        s.epochs,
+        s.batch_size,
+        s.learning_rate,
+        s.trials,
+        options.seeds,
+        seconds
     );
     let _ = writeln!(
         r,
@@ -423,7 +457,11 @@ fn render_report(
         }
         let _ = writeln!(r, "{h}\n{line}");
     };
-    let cell_of = |task: &str, model: Variant| cells.iter().find(|c| c.task == task && c.model == model.name());
+    let cell_of = |task: &str, model: Variant| {
+        cells
+            .iter()
+            .find(|c| c.task == task && c.model == model.name())
+    };
     let tables: [(&str, usize); 3] = [
         ("Table II — task success rate [%]", 0),
         ("Table III — sum of squared jerk [m²/s⁶]", 1),
@@ -432,7 +470,11 @@ fn render_report(
     for (title, which) in tables {
         header(&mut r, title);
         for &m in &options.models {
-            let label = if m == Variant::SensoryUnion { "(iii): ours".to_string() } else { format!("({})", m.name()) };
+            let label = if m == Variant::SensoryUnion {
+                "(iii): ours".to_string()
+            } else {
+                format!("({})", m.name())
+            };
             let mut row = format!("| {label} |");
             for t in tasks {
                 let ours = cell_of(t, m).map_or("–".to_string(), |c| match which {
@@ -445,7 +487,10 @@ fn render_report(
                     match which {
                         0 => format!("{:.1}", PAPER_SUCCESS[mi][ti]),
                         1 => format!("{} ± {}", PAPER_JERK[mi][ti].0, PAPER_JERK[mi][ti].1),
-                        _ => format!("{:.2} ± {:.2}", PAPER_ATTENTION[mi][ti].0, PAPER_ATTENTION[mi][ti].1),
+                        _ => format!(
+                            "{:.2} ± {:.2}",
+                            PAPER_ATTENTION[mi][ti].0, PAPER_ATTENTION[mi][ti].1
+                        ),
                     }
                 });
                 let _ = write!(row, " {ours} | {paper} |");
@@ -455,7 +500,10 @@ fn render_report(
         if which == 1 {
             let mut row = String::from("| scripted demonstrations |");
             for t in tasks {
-                let d = cells.iter().find(|c| &c.task == t).map_or(f64::NAN, |c| c.demo_jerk);
+                let d = cells
+                    .iter()
+                    .find(|c| &c.task == t)
+                    .map_or(f64::NAN, |c| c.demo_jerk);
                 let _ = write!(row, " {d:.1} | – |");
             }
             let _ = writeln!(r, "{row}");

@@ -3,7 +3,10 @@
 //! Physics runs at its fixed step, the sensors at 50 Hz and the model at 10 Hz: at every
 //! control instant the task camera is rendered and the model observes (image, measured
 //! joints, torques, the last command — the same signals the demonstrations recorded), and
-//! its predicted command becomes the joint targets until the next control instant. The
+//! its predicted command becomes the joint target, reached by linear interpolation from the
+//! previous target over one control period (a first-order hold, as a real arm's controller
+//! interpolates 10 Hz commands; without it the servo's rate limiter turns every 10 Hz step
+//! into bang-bang acceleration and the jerk is dominated by that artefact). The
 //! gripper follows the predicted gripper command through a hysteresis: it closes when the
 //! normalised command falls below 0.3 and opens when it rises above 0.7 (eipl's
 //! thresholds). An episode ends at success, at the task's time limit, at a physics blow-up
@@ -92,6 +95,12 @@ pub struct Trial {
     pub attention_rate: f64,
     /// Model steps taken.
     pub model_steps: usize,
+    /// Mean joint-space distance (rad) at the model steps to the scripted demonstration at
+    /// the same placement and time (filled in by the evaluation; NaN when not computed).
+    pub tracking_error: f64,
+    /// Measured arm joints at each model step.
+    #[serde(skip)]
+    pub joints: Vec<[f32; 7]>,
     /// Hidden states per model step, per cell (only with [`RolloutOptions::hidden`]).
     #[serde(skip)]
     pub hidden: Vec<Vec<Vec<f32>>>,
@@ -137,6 +146,7 @@ pub fn rollout(
     let mut tcp: Vec<[f64; 3]> = Vec::new();
     let mut points: Vec<Vec<[f32; 2]>> = Vec::new();
     let mut hidden = Vec::new();
+    let mut joints = Vec::new();
     let mut frames = Vec::new();
     let mut failure = None;
     let mut success = false;
@@ -146,6 +156,12 @@ pub fn rollout(
     };
     push_tcp(&scene, &mut tcp);
     let mut control_due = true;
+    let mut target_from = {
+        let c = scene.panda.commanded();
+        std::array::from_fn::<f64, 7, _>(|i| c[i])
+    };
+    let mut target_to = target_from;
+    let mut since_command = 0.0f64;
     loop {
         if control_due {
             if task.success(&scene) {
@@ -181,6 +197,7 @@ pub fn rollout(
                 Err(e) => return Err(e.into()),
             };
             points.push(out.points_encoded.clone());
+            joints.push(std::array::from_fn(|i| m[i]));
             if options.hidden {
                 hidden.push(out.hidden.clone());
             }
@@ -190,31 +207,43 @@ pub fn rollout(
                 draw_points(&mut view, &out.points_encoded, false);
                 draw_points(&mut view, &out.points_predicted, true);
                 let bird = renderer.render(&scene.world, &birdseye)?.to_image();
-                let mut pair = RgbImage::new(view.width() + bird.width(), bird.height().max(view.height()));
+                let mut pair = RgbImage::new(
+                    view.width() + bird.width(),
+                    bird.height().max(view.height()),
+                );
                 image::imageops::replace(&mut pair, &view, 0, 0);
                 image::imageops::replace(&mut pair, &bird, view.width() as i64, 0);
                 frames.push(pair);
             }
-            let mut q = [0.0; 7];
-            for (i, v) in q.iter_mut().enumerate() {
+            target_from = target_to;
+            for (i, v) in target_to.iter_mut().enumerate() {
                 *v = (out.commands[i] as f64).clamp(limits[i].0, limits[i].1);
             }
-            scene
-                .panda
-                .command_joints(&q)
-                .map_err(|e| Error::Run(format!("joint command: {e}")))?;
+            since_command = 0.0;
             let g = out.commands_normalized[7];
             if gripper_open && g < GRIPPER_CLOSE {
                 gripper_open = false;
             } else if !gripper_open && g > GRIPPER_OPEN {
                 gripper_open = true;
             }
-            let width = if gripper_open { open_width } else { closed_width };
+            let width = if gripper_open {
+                open_width
+            } else {
+                closed_width
+            };
             scene
                 .panda
                 .command_gripper(width)
                 .map_err(|e| Error::Run(format!("gripper command: {e}")))?;
         }
+        since_command += scene.world.dt();
+        let f = (since_command / control_dt).min(1.0);
+        let q: [f64; 7] =
+            std::array::from_fn(|i| target_from[i] + (target_to[i] - target_from[i]) * f);
+        scene
+            .panda
+            .command_joints(&q)
+            .map_err(|e| Error::Run(format!("joint command: {e}")))?;
         let tick = scene.world.step_with(&mut scene.panda);
         if tick.sensor {
             push_tcp(&scene, &mut tcp);
@@ -238,6 +267,8 @@ pub fn rollout(
         jerk: jerk_sum(&tcp, sensor_dt),
         attention_rate: attention_rate(&points, control_dt),
         model_steps: points.len(),
+        tracking_error: f64::NAN,
+        joints,
         hidden,
         frames,
     })

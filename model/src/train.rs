@@ -256,7 +256,7 @@ impl TrainConfig {
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
             return bad("learning_rate", "must be positive");
         }
-        if !(self.adam_epsilon > 0.0) {
+        if !(self.adam_epsilon.is_finite() && self.adam_epsilon > 0.0) {
             return bad("adam_epsilon", "must be positive");
         }
         if self.grad_clip < 0.0 {

@@ -63,7 +63,9 @@ pub struct ReproduceArgs {
 
 /// Prints the aggregate table of a report.
 pub fn print_report(r: &EvalReport) {
-    println!("trial  seed        dx      dy  success  progress  jerk[m²/s⁶]  attention[1/s]  failure");
+    println!(
+        "trial  seed        dx      dy  success  progress  jerk[m²/s⁶]  attention[1/s]  failure"
+    );
     for t in &r.trials {
         println!(
             "{:>5}  {:>6}  {:>+7.3} {:>+7.3}  {:>7}  {:>8.3}  {:>11.1}  {:>14.3}  {}",
@@ -79,7 +81,7 @@ pub fn print_report(r: &EvalReport) {
         );
     }
     println!(
-        "{} model ({}): success {:.1}% ({}/{}), jerk {:.1} ± {:.1} m²/s⁶ (demonstrations {:.1} ± {:.1}), attention rate {:.3} ± {:.3} /s; {:.1} s wall, {:.1}× real time",
+        "{} model ({}): success {:.1}% ({}/{}), jerk {:.1} ± {:.1} m²/s⁶ (demonstrations {:.1} ± {:.1}), attention rate {:.3} ± {:.3} /s, tracking error {:.3} ± {:.3} rad; {:.1} s wall, {:.1}× real time",
         r.task,
         r.model,
         100.0 * r.success_rate,
@@ -91,11 +93,16 @@ pub fn print_report(r: &EvalReport) {
         r.demo_jerk.std,
         r.attention_rate.mean,
         r.attention_rate.std,
+        r.tracking_error.mean,
+        r.tracking_error.std,
         r.wall_seconds,
         r.realtime_factor
     );
     for p in &r.pca {
-        println!("  PCA h[{}]: jerk {:.2} /s⁶, explained {:?}", p.cell, p.jerk, p.explained);
+        println!(
+            "  PCA h[{}]: jerk {:.2} /s⁶, explained {:?}",
+            p.cell, p.jerk, p.explained
+        );
     }
 }
 

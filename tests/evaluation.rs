@@ -1,0 +1,177 @@
+//! The self-contained evaluation: the quick pipeline at reduced size, end to end — scripted
+//! demonstrations, a short training run, closed-loop trials — with the paper's metrics, and
+//! a trained model that tracks the demonstrated motion better than an untrained one.
+//! Also: determinism and thread-count independence of rollouts, and clear errors.
+
+#![allow(clippy::unwrap_used)]
+
+use dpl_model::burn::prelude::Device;
+use dpl_model::{Checkpoint, DplConfig, TaskMetadata, TrainConfig, Trainer, Variant};
+use dpl_sim::render::{Renderer, RendererConfig};
+use dpl_testbed::eval::{EvalOptions, EvalReport, evaluate};
+use dpl_testbed::training::{ConfigSources, TrainOptions, load_run, load_split, train};
+use std::path::Path;
+use std::process::Command;
+
+const TASK: &str = "drawer";
+
+fn dataset(dir: &Path) {
+    let task = dpl_tasks::task(TASK).unwrap();
+    let mut renderer = Renderer::new(RendererConfig::default()).unwrap();
+    dpl_testbed::datasets::generate_dataset(
+        task.as_ref(),
+        6,
+        0,
+        16,
+        &mut renderer,
+        dir,
+        false,
+        |_| {},
+    )
+    .unwrap();
+}
+
+fn untrained(data: &Path, out: &Path) -> Checkpoint {
+    let seqs = load_split(data, dpl_tasks::Split::Train).unwrap();
+    let t = Trainer::new(
+        DplConfig::new(Variant::SensoryUnion, 8).with_image_size(16),
+        TrainConfig::new(),
+        seqs.bounds().unwrap(),
+        &Device::default().autodiff(),
+    )
+    .unwrap();
+    let ckpt = Checkpoint::from_trainer(
+        &t,
+        &TaskMetadata {
+            name: TASK.into(),
+            control_hz: 10.0,
+            dataset: data.display().to_string(),
+        },
+        false,
+    )
+    .unwrap();
+    ckpt.save(&out.join("untrained.ckpt")).unwrap();
+    ckpt
+}
+
+fn check_shape(r: &EvalReport, trials: usize) {
+    assert_eq!(r.trials.len(), trials);
+    assert!((0.0..=1.0).contains(&r.success_rate));
+    for v in [
+        r.jerk.mean,
+        r.attention_rate.mean,
+        r.demo_jerk.mean,
+        r.tracking_error.mean,
+    ] {
+        assert!(v.is_finite() && v >= 0.0, "{r:?}");
+    }
+    for t in &r.trials {
+        assert!(t.model_steps > 10, "{t:?}");
+        assert!(t.jerk.is_finite() && t.attention_rate.is_finite() && t.progress.is_finite());
+        assert!(t.success || t.failure.is_some());
+    }
+}
+
+#[test]
+fn quick_pipeline_end_to_end_beats_an_untrained_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    dataset(&data);
+    let run = tmp.path().join("run");
+    let summary = train(
+        &TrainOptions {
+            data: data.clone(),
+            out: run.clone(),
+            sources: ConfigSources {
+                variant: Some(Variant::SensoryUnion),
+                epochs: Some(60),
+                set: vec![
+                    "train.batch_size=2".into(),
+                    "train.learning_rate=0.003".into(),
+                ],
+                ..Default::default()
+            },
+            resume: false,
+        },
+        &Device::default().autodiff(),
+        |_| {},
+    )
+    .unwrap();
+    assert_eq!(summary.epochs, 60);
+    let trained = load_run(&run).unwrap();
+    let options = EvalOptions {
+        trials: 2,
+        seed: 5,
+        pca_dir: Some(tmp.path().to_path_buf()),
+        ..EvalOptions::default()
+    };
+    let ours = evaluate(&trained, TASK, &options).unwrap();
+    check_shape(&ours, 2);
+    assert_eq!(ours.pca.len(), 5, "(iii): four sensory cells and the union");
+    assert!(tmp.path().join("pca_iii_union.png").exists());
+    let baseline = evaluate(&untrained(&data, tmp.path()), TASK, &options).unwrap();
+    check_shape(&baseline, 2);
+    eprintln!(
+        "tracking error trained {:.3} rad vs untrained {:.3} rad; drawer progress {:.3} vs {:.3}",
+        ours.tracking_error.mean,
+        baseline.tracking_error.mean,
+        ours.trials.iter().map(|t| t.progress).sum::<f64>(),
+        baseline.trials.iter().map(|t| t.progress).sum::<f64>()
+    );
+    assert!(
+        ours.tracking_error.mean < 0.8 * baseline.tracking_error.mean,
+        "trained {:.3} rad, untrained {:.3} rad",
+        ours.tracking_error.mean,
+        baseline.tracking_error.mean
+    );
+
+    // Deterministic, and independent of the number of threads.
+    let one = evaluate(
+        &trained,
+        TASK,
+        &EvalOptions {
+            threads: Some(1),
+            ..options.clone()
+        },
+    )
+    .unwrap();
+    let two = evaluate(
+        &trained,
+        TASK,
+        &EvalOptions {
+            threads: Some(2),
+            ..options
+        },
+    )
+    .unwrap();
+    for ((a, b), c) in one.trials.iter().zip(&two.trials).zip(&ours.trials) {
+        for (x, y) in [
+            (a.jerk, b.jerk),
+            (a.attention_rate, b.attention_rate),
+            (a.progress, b.progress),
+            (a.jerk, c.jerk),
+        ] {
+            assert_eq!(x.to_bits(), y.to_bits(), "trial {}", a.index);
+        }
+    }
+
+    // Clear errors on bad input.
+    let dpl = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_dpl"))
+            .args(args)
+            .env("NODEVICE_SELECT", "1")
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{args:?} should fail");
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let r = run.to_str().unwrap();
+    let err = dpl(&["eval", "--run", r, "--task", "door", "--trials", "1"]);
+    assert!(err.contains("trained on task `drawer`"), "{err}");
+    let err = dpl(&["eval", "--run", r, "--task", "dishes", "--trials", "1"]);
+    assert!(err.contains("dishes"), "{err}");
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let err = dpl(&["eval", "--run", empty.to_str().unwrap(), "--task", TASK]);
+    assert!(err.contains("holds no checkpoint"), "{err}");
+}
