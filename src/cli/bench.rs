@@ -10,6 +10,19 @@ use std::time::Instant;
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// Simulated seconds per wall-clock second of full closed-loop trials (physics,
+    /// rendering and the Table-I model, untrained weights) on one core and on all cores.
+    Rollout {
+        /// Task.
+        #[arg(long, default_value = "drawer")]
+        task: String,
+        /// Trials per thread count.
+        #[arg(long, default_value_t = 4)]
+        trials: usize,
+        /// Print JSON: {"results": [{"threads", "realtime_factor", "wall_seconds"}]}.
+        #[arg(long)]
+        json: bool,
+    },
     /// Physics steps per second, single thread: the Panda tracking a slow joint-space
     /// sinusoid above a 5 cm cube on the table (grasp-capable Rapier settings).
     Physics {
@@ -192,9 +205,82 @@ fn bench_train(batch: usize, steps: usize, iterations: usize, json: bool) -> any
     Ok(())
 }
 
+fn bench_rollout(task_name: &str, trials: usize, json: bool) -> anyhow::Result<()> {
+    use dpl_model::burn::prelude::Device;
+    use dpl_model::{Checkpoint, DplConfig, Normalization, TaskMetadata, TrainConfig, Trainer};
+    use dpl_testbed::eval::{EvalOptions, evaluate};
+    anyhow::ensure!(trials > 0, "--trials must be > 0");
+    let task = dpl_tasks::task(task_name)?;
+    // Bounds from one scripted demonstration: the weights are untrained, only speed counts.
+    let placement = task.placements()?.teaching()[0];
+    let (_, rec, _) = dpl_tasks::run_demo(task.as_ref(), &placement, 0, Default::default())?;
+    let bounds = |v: &[[f32; 8]]| {
+        let rows: Vec<Vec<f64>> = v
+            .iter()
+            .map(|r| r.iter().map(|&x| x as f64).collect())
+            .collect();
+        dpl_model::Bounds::from_rows(&rows)
+    };
+    let norm = Normalization {
+        commands: bounds(&rec.commands)?,
+        joints: bounds(&rec.joints)?,
+        torques: bounds(&rec.torques)?,
+    };
+    let trainer = Trainer::new(
+        DplConfig::new(dpl_model::Variant::SensoryUnion, task.attention_points()),
+        TrainConfig::new(),
+        norm,
+        &Device::default().autodiff(),
+    )?;
+    let ckpt = Checkpoint::from_trainer(
+        &trainer,
+        &TaskMetadata {
+            name: task.name().into(),
+            control_hz: 10.0,
+            dataset: "bench".into(),
+        },
+        false,
+    )?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut results = Vec::new();
+    let mut counts = vec![1];
+    if cores > 1 {
+        counts.push(cores);
+    }
+    for threads in counts {
+        let r = evaluate(
+            &ckpt,
+            task.name(),
+            &EvalOptions {
+                trials: trials * threads,
+                threads: Some(threads),
+                ..EvalOptions::default()
+            },
+        )?;
+        if !json {
+            println!(
+                "rollout: {} on {threads} thread(s): {:.2} simulated s per wall s ({} trials, {:.1} s wall)",
+                task.name(),
+                r.realtime_factor,
+                r.trials.len(),
+                r.wall_seconds
+            );
+        }
+        results.push(serde_json::json!({
+            "task": task.name(), "threads": threads,
+            "realtime_factor": r.realtime_factor, "wall_seconds": r.wall_seconds,
+        }));
+    }
+    if json {
+        println!("{}", serde_json::json!({ "results": results }));
+    }
+    Ok(())
+}
+
 /// Runs a `dpl bench` command.
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
+        BenchCommand::Rollout { task, trials, json } => bench_rollout(&task, trials, json)?,
         BenchCommand::Train {
             batch,
             steps,
