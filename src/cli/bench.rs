@@ -47,9 +47,13 @@ pub enum BenchCommand {
         json: bool,
     },
     /// Training throughput of the Table-I model (K = 8, 64×64): frames per second of
-    /// forward + backward + Adam over batches of sequences, per recurrent variant, on the
-    /// default burn device (BURN_DEVICE selects another compiled backend).
+    /// forward + backward + Adam over batches of sequences, per recurrent variant and
+    /// backend.
     Train {
+        /// Backends, comma-separated: `default` (burn's dispatch default, which
+        /// BURN_DEVICE overrides), `flex`, `ndarray` (slow: minutes per variant).
+        #[arg(long, value_delimiter = ',', default_value = "default")]
+        backends: Vec<String>,
         /// Sequences per batch.
         #[arg(long, default_value_t = 8)]
         batch: usize,
@@ -156,7 +160,13 @@ fn bench_demos(num: usize, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bench_train(batch: usize, steps: usize, iterations: usize, json: bool) -> anyhow::Result<()> {
+fn bench_train(
+    backends: &[String],
+    batch: usize,
+    steps: usize,
+    iterations: usize,
+    json: bool,
+) -> anyhow::Result<()> {
     use dpl_model::burn::optim::{AdamConfig, GradientsParams};
     use dpl_model::burn::prelude::Device;
     use dpl_model::loss::LossWeightsConfig;
@@ -167,37 +177,49 @@ fn bench_train(batch: usize, steps: usize, iterations: usize, json: bool) -> any
         batch > 0 && steps > 1 && iterations > 0,
         "--batch, --steps (> 1) and --iterations must be positive"
     );
-    let device = Device::default().autodiff();
-    let backend = format!("{device:?}");
-    let data = moving_blob_batch(&device, batch, steps, 64);
     let weights = LossWeightsConfig::new().init();
     let mut results = Vec::new();
-    for (name, variant) in [
-        ("i", Variant::Single),
-        ("ii", Variant::Separate),
-        ("iii", Variant::SensoryUnion),
-    ] {
-        let mut model = DplConfig::new(variant, 8).init(&device);
-        let mut optim = AdamConfig::new().init();
-        let mut elapsed = std::time::Duration::ZERO;
-        for k in 0..=iterations {
-            let start = Instant::now();
-            let loss = model.sequence_loss(&data, &data, &weights).total;
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(1e-3, model, grads);
-            if k > 0 {
-                elapsed += start.elapsed();
+    for backend_name in backends {
+        let base = match backend_name.as_str() {
+            "default" => Device::default(),
+            "flex" => Device::flex(),
+            // Deprecated upstream, still measured as the reference CPU backend.
+            #[allow(deprecated)]
+            "ndarray" => Device::ndarray(),
+            other => {
+                anyhow::bail!("--backends: unknown backend `{other}` (default, flex, ndarray)")
             }
-        }
-        let fps = (batch * steps * iterations) as f64 / elapsed.as_secs_f64();
-        if !json {
-            println!(
-                "train: model ({name}) {fps:.1} frames/s ({batch} sequences × {steps} steps, {backend})"
-            );
-        }
-        results.push(
+        };
+        let device = base.autodiff();
+        let backend = format!("{backend_name} ({device:?})");
+        let data = moving_blob_batch(&device, batch, steps, 64);
+        for (name, variant) in [
+            ("i", Variant::Single),
+            ("ii", Variant::Separate),
+            ("iii", Variant::SensoryUnion),
+        ] {
+            let mut model = DplConfig::new(variant, 8).init(&device);
+            let mut optim = AdamConfig::new().init();
+            let mut elapsed = std::time::Duration::ZERO;
+            for k in 0..=iterations {
+                let start = Instant::now();
+                let loss = model.sequence_loss(&data, &data, &weights).total;
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(1e-3, model, grads);
+                if k > 0 {
+                    elapsed += start.elapsed();
+                }
+            }
+            let fps = (batch * steps * iterations) as f64 / elapsed.as_secs_f64();
+            if !json {
+                println!(
+                    "train: model ({name}) {fps:.1} frames/s ({batch} sequences × {steps} steps, {backend})"
+                );
+            }
+            results.push(
             serde_json::json!({ "backend": backend, "variant": name, "frames_per_second": fps }),
         );
+        }
     }
     if json {
         println!("{}", serde_json::json!({ "results": results }));
@@ -282,11 +304,12 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Rollout { task, trials, json } => bench_rollout(&task, trials, json)?,
         BenchCommand::Train {
+            backends,
             batch,
             steps,
             iterations,
             json,
-        } => bench_train(batch, steps, iterations, json)?,
+        } => bench_train(&backends, batch, steps, iterations, json)?,
         BenchCommand::Demos { num, json } => bench_demos(num, json)?,
         BenchCommand::Render { size, frames, json } => bench_render(size, frames, json)?,
         BenchCommand::Physics { dt, steps, json } => {
