@@ -4,7 +4,7 @@
 //! placements as the reference, and the PCA of the hidden states of one episode.
 
 use crate::Error;
-use crate::metrics::{jerk_sum, jerk_sum_dyn, mean_std, pca3};
+use crate::metrics::{jerk_sum, mean_std, pca3};
 use crate::plot::{LinePlot, Series};
 use crate::rollout::{RolloutOptions, Trial, rollout};
 use dpl_model::{Checkpoint, Policy};
@@ -217,7 +217,7 @@ pub fn evaluate(
         for (c, name) in names.iter().enumerate() {
             let states: Vec<Vec<f32>> = hidden.iter().map(|h| h[c].clone()).collect();
             let (proj, explained) = pca3(&states);
-            let jerk = jerk_sum_dyn(&proj, dt);
+            let jerk = jerk_sum(&proj, dt);
             let series = (0..proj.first().map_or(0, |p| p.len()))
                 .map(|k| Series {
                     name: format!("pc{}", k + 1),

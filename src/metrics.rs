@@ -13,8 +13,9 @@
 
 use nalgebra::{DMatrix, SymmetricEigen};
 
-/// Sum of squared third finite differences / Δt³ of a trajectory of points.
-pub fn jerk_sum<const D: usize>(points: &[[f64; D]], dt: f64) -> f64 {
+/// Sum of squared third finite differences / Δt³ of a trajectory of points (any
+/// dimension: `[f64; 3]` positions, `Vec<f64>` projected states…).
+pub fn jerk_sum<P: AsRef<[f64]>>(points: &[P], dt: f64) -> f64 {
     if points.len() < 4 || dt <= 0.0 {
         return 0.0;
     }
@@ -22,28 +23,10 @@ pub fn jerk_sum<const D: usize>(points: &[[f64; D]], dt: f64) -> f64 {
     points
         .windows(4)
         .map(|w| {
-            (0..D)
+            let [a, b, c, d] = [0, 1, 2, 3].map(|i| w[i].as_ref());
+            (0..a.len())
                 .map(|i| {
-                    let j = (w[3][i] - 3.0 * w[2][i] + 3.0 * w[1][i] - w[0][i]) / dt3;
-                    j * j
-                })
-                .sum::<f64>()
-        })
-        .sum()
-}
-
-/// Jerk sum of a trajectory of vectors of any (equal) length.
-pub fn jerk_sum_dyn(points: &[Vec<f64>], dt: f64) -> f64 {
-    if points.len() < 4 || dt <= 0.0 {
-        return 0.0;
-    }
-    let dt3 = dt * dt * dt;
-    points
-        .windows(4)
-        .map(|w| {
-            (0..w[0].len())
-                .map(|i| {
-                    let j = (w[3][i] - 3.0 * w[2][i] + 3.0 * w[1][i] - w[0][i]) / dt3;
+                    let j = (d[i] - 3.0 * c[i] + 3.0 * b[i] - a[i]) / dt3;
                     j * j
                 })
                 .sum::<f64>()

@@ -4,46 +4,13 @@
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 const READY: &str =
     "0,-0.7853981633974483,0,-2.356194490192345,0,1.5707963267948966,0.7853981633974483";
 
-fn dpl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dpl"))
-        .args(args)
-        .env_remove("ROS_PACKAGE_PATH")
-        .output()
-        .expect("run dpl")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = dpl(args);
-    assert!(
-        out.status.success(),
-        "dpl {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
-/// Runs a command that must fail; returns stderr after checking it names every needle.
-fn fails(args: &[&str], needles: &[&str]) -> String {
-    let out = dpl(args);
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!out.status.success(), "dpl {args:?} should fail");
-    assert!(
-        !stderr.contains("panicked"),
-        "dpl {args:?} panicked: {stderr}"
-    );
-    for n in needles {
-        assert!(
-            stderr.contains(n),
-            "dpl {args:?}: `{stderr}` should mention `{n}`"
-        );
-    }
-    stderr
-}
+mod common;
+use common::{fails, ok};
+use std::process::Command;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")

@@ -2,15 +2,8 @@
 
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
 
-use std::process::{Command, Output};
-
-fn dpl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dpl"))
-        .args(args)
-        .env("NODEVICE_SELECT", "1")
-        .output()
-        .unwrap()
-}
+mod common;
+use common::dpl;
 
 #[test]
 fn demos_writes_a_dataset_and_never_overwrites_one() {

@@ -11,7 +11,8 @@ use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_testbed::eval::{EvalOptions, EvalReport, evaluate};
 use dpl_testbed::training::{ConfigSources, TrainOptions, load_run, load_split, train};
 use std::path::Path;
-use std::process::Command;
+mod common;
+use common::fails;
 
 const TASK: &str = "drawer";
 
@@ -156,22 +157,19 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
     }
 
     // Clear errors on bad input.
-    let dpl = |args: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_dpl"))
-            .args(args)
-            .env("NODEVICE_SELECT", "1")
-            .output()
-            .unwrap();
-        assert!(!out.status.success(), "{args:?} should fail");
-        String::from_utf8_lossy(&out.stderr).to_string()
-    };
     let r = run.to_str().unwrap();
-    let err = dpl(&["eval", "--run", r, "--task", "door", "--trials", "1"]);
-    assert!(err.contains("trained on task `drawer`"), "{err}");
-    let err = dpl(&["eval", "--run", r, "--task", "dishes", "--trials", "1"]);
-    assert!(err.contains("dishes"), "{err}");
+    fails(
+        &["eval", "--run", r, "--task", "door", "--trials", "1"],
+        &["trained on task `drawer`"],
+    );
+    fails(
+        &["eval", "--run", r, "--task", "dishes", "--trials", "1"],
+        &["dishes"],
+    );
     let empty = tmp.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let err = dpl(&["eval", "--run", empty.to_str().unwrap(), "--task", TASK]);
-    assert!(err.contains("holds no checkpoint"), "{err}");
+    fails(
+        &["eval", "--run", empty.to_str().unwrap(), "--task", TASK],
+        &["holds no checkpoint"],
+    );
 }

@@ -4,41 +4,9 @@
 #![allow(clippy::unwrap_used)]
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn dpl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dpl"))
-        .args(args)
-        .env("NODEVICE_SELECT", "1")
-        .output()
-        .expect("run dpl")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = dpl(args);
-    assert!(
-        out.status.success(),
-        "dpl {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
-fn fails(args: &[&str], needles: &[&str]) {
-    let out = dpl(args);
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!out.status.success(), "dpl {args:?} should fail");
-    assert!(
-        !stderr.contains("panicked"),
-        "dpl {args:?} panicked: {stderr}"
-    );
-    for n in needles {
-        assert!(
-            stderr.contains(n),
-            "dpl {args:?}: `{stderr}` should mention `{n}`"
-        );
-    }
-}
+mod common;
+use common::{fails, ok};
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
