@@ -235,12 +235,7 @@ pub fn evaluate(
                 series,
             };
             let path = dir.join(format!("pca_{}_{name}.png", ckpt.meta.model.variant.name()));
-            plot.render(640, 400)
-                .save(&path)
-                .map_err(|e| Error::Image {
-                    path: path.clone(),
-                    message: e.to_string(),
-                })?;
+            dpl_sim::render::save_png(&plot.render(640, 400), &path)?;
             pca.push(PcaSummary {
                 cell: name.clone(),
                 jerk,

@@ -53,14 +53,6 @@ pub enum Error {
         /// The error.
         source: std::io::Error,
     },
-    /// Writing an image failed.
-    #[error("{path}: {message}")]
-    Image {
-        /// The file.
-        path: PathBuf,
-        /// What failed.
-        message: String,
-    },
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] dpl_sim::render::RenderError),

@@ -132,19 +132,12 @@ pub fn predict(
         }
         let name = format!("seq_{i:02}");
         let save = |img: &RgbImage, file: String| -> Result<(), Error> {
-            let path = out.join(file);
-            img.save(&path).map_err(|e| Error::Image {
-                path: path.clone(),
-                message: e.to_string(),
-            })
+            Ok(dpl_sim::render::save_png(img, out.join(file))?)
         };
         save(&strip, format!("{name}_strip.png"))?;
         if !gif.is_empty() {
             let path = out.join(format!("{name}.gif"));
-            dpl_sim::render::save_gif(&gif, 100, &path).map_err(|e| Error::Image {
-                path: path.clone(),
-                message: e.to_string(),
-            })?;
+            dpl_sim::render::save_gif(&gif, 100, &path)?;
         }
         // Joints: predicted command for t+1 against the recorded one.
         let mut series = Vec::new();

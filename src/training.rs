@@ -271,10 +271,7 @@ pub fn plot_losses(history: &[EpochLog], title: &str, path: &Path) -> Result<(),
         log_y: true,
         series,
     };
-    plot.render(640, 400).save(path).map_err(|e| Error::Image {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })
+    Ok(dpl_sim::render::save_png(&plot.render(640, 400), path)?)
 }
 
 fn best_of(history: &[EpochLog]) -> (f64, usize) {

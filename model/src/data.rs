@@ -246,12 +246,7 @@ impl Sequences {
             for step in 0..t {
                 let src = &self.images[(i * self.steps + step) * frame..][..frame];
                 let dst = &mut images[(bi * t + step) * frame..][..frame];
-                // HWC → CHW
-                for (p, px) in src.chunks_exact(3).enumerate() {
-                    for c in 0..3 {
-                        dst[c * s * s + p] = px[c] as f32 / 255.0;
-                    }
-                }
+                hwc_to_chw(src, dst);
             }
         }
         let modality = |v: &[f32], bounds: &Bounds| -> Vec<f32> {
@@ -285,6 +280,17 @@ impl Sequences {
             _ => targets.clone(),
         };
         Ok((inputs, targets))
+    }
+}
+
+/// Converts one RGB frame of bytes, `[h, w, 3]`, into `[3, h, w]` values in [0, 1];
+/// `dst` holds `src.len()` values.
+pub fn hwc_to_chw(src: &[u8], dst: &mut [f32]) {
+    let plane = src.len() / 3;
+    for (p, px) in src.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            dst[c * plane + p] = px[c] as f32 / 255.0;
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 //! every hidden state, carrying its recurrent state between calls.
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
-use crate::data::{Normalization, denormalize_rows, normalize_rows};
+use crate::data::{Normalization, denormalize_rows, hwc_to_chw, normalize_rows};
 use crate::model::{DplModel, Observation};
 use crate::recurrent::{RecurrentState, Variant};
 use burn::prelude::*;
@@ -199,11 +199,7 @@ impl Policy {
             }
         }
         let mut image = vec![0.0f32; 3 * s * s];
-        for (p, px) in obs.image.chunks_exact(3).enumerate() {
-            for c in 0..3 {
-                image[c * s * s + p] = px[c] as f32 / 255.0;
-            }
-        }
+        hwc_to_chw(obs.image, &mut image);
         let dev = &self.device;
         let row = |v: &[f32]| Tensor::<1>::from_floats(v, dev).reshape([1, d]);
         let observation = Observation {
