@@ -2,6 +2,8 @@
 //! spatial soft argmax, the image-feature encoder, the inverse soft argmax (heatmaps at
 //! points) and the transposed-convolution decoder.
 
+use crate::fastconv::{Kernels, conv3x3, fast_path_applies};
+use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, softmax};
@@ -118,6 +120,32 @@ pub struct ConvStack {
     conv1: Conv2d,
     conv2: Conv2d,
     conv3: Conv2d,
+    #[module(skip)]
+    kernels: Kernels,
+}
+
+/// One convolution + LeakyReLU on the fast path (bias always present in our layers).
+fn fast_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let bias = conv.bias.as_ref().map_or_else(
+        || Tensor::zeros([conv.weight.dims()[0]], &x.device()),
+        |b| b.val(),
+    );
+    conv3x3(x, conv.weight.val(), bias, false, LEAKY_SLOPE as f32)
+}
+
+/// One transposed convolution + LeakyReLU on the fast path.
+fn fast_deconv(conv: &ConvTranspose2d, x: Tensor<4>) -> Tensor<4> {
+    let bias = conv.bias.as_ref().map_or_else(
+        || Tensor::zeros([conv.weight.dims()[1]], &x.device()),
+        |b| b.val(),
+    );
+    conv3x3(x, conv.weight.val(), bias, true, LEAKY_SLOPE as f32)
+}
+
+/// Whether a convolution is one the fast kernels implement: 3×3, stride 1, no padding,
+/// dilation 1, one group.
+fn plain_3x3(kernel: [usize; 2], stride: [usize; 2], dilation: [usize; 2], groups: usize) -> bool {
+    kernel == [3, 3] && stride == [1, 1] && dilation == [1, 1] && groups == 1
 }
 
 /// Configuration of [`ConvStack`] (Table I: 3→16→32→K).
@@ -138,13 +166,34 @@ impl ConvStackConfig {
             conv1: conv(3, self.hidden[0]),
             conv2: conv(self.hidden[0], self.hidden[1]),
             conv3: conv(self.hidden[1], self.channels),
+            kernels: Kernels::default(),
         }
     }
 }
 
 impl ConvStack {
+    /// Chooses the implementation of the layers (same parameters, same results within
+    /// float tolerance).
+    pub fn set_kernels(&mut self, kernels: Kernels) {
+        self.kernels = kernels;
+    }
+
+    fn fast(&self, x: &Tensor<4>) -> bool {
+        self.kernels == Kernels::Fast
+            && fast_path_applies(x)
+            && [&self.conv1, &self.conv2, &self.conv3].iter().all(|c| {
+                c.padding == PaddingConfig2d::Valid
+                    && plain_3x3(c.kernel_size, c.stride, c.dilation, c.groups)
+            })
+    }
+
     /// `[b, 3, h, w]` → `[b, k, h − 6, w − 6]`.
     pub fn forward(&self, images: Tensor<4>) -> Tensor<4> {
+        if self.fast(&images) {
+            let x = fast_conv(&self.conv1, images); // [b, 16, h-2, w-2]
+            let x = fast_conv(&self.conv2, x); // [b, 32, h-4, w-4]
+            return fast_conv(&self.conv3, x); // [b, k, h-6, w-6]
+        }
         let x = leaky_relu(self.conv1.forward(images), LEAKY_SLOPE);
         let x = leaky_relu(self.conv2.forward(x), LEAKY_SLOPE);
         leaky_relu(self.conv3.forward(x), LEAKY_SLOPE)
@@ -161,6 +210,8 @@ pub struct ImageDecoder {
     deconv1: ConvTranspose2d,
     deconv2: ConvTranspose2d,
     deconv3: ConvTranspose2d,
+    #[module(skip)]
+    kernels: Kernels,
 }
 
 /// Configuration of [`ImageDecoder`].
@@ -187,14 +238,37 @@ impl ImageDecoderConfig {
             deconv1: deconv(self.points, 32),
             deconv2: deconv(32, 16),
             deconv3: deconv(16, 3),
+            kernels: Kernels::default(),
         }
     }
 }
 
 impl ImageDecoder {
+    /// Chooses the implementation of the layers.
+    pub fn set_kernels(&mut self, kernels: Kernels) {
+        self.kernels = kernels;
+    }
+
+    fn fast(&self, x: &Tensor<4>) -> bool {
+        self.kernels == Kernels::Fast
+            && fast_path_applies(x)
+            && [&self.deconv1, &self.deconv2, &self.deconv3]
+                .iter()
+                .all(|c| {
+                    c.padding == [0, 0]
+                        && c.padding_out == [0, 0]
+                        && plain_3x3(c.kernel_size, c.stride, c.dilation, c.groups)
+                })
+    }
+
     /// Reconstructs an image from points and features.
     pub fn forward(&self, points: Tensor<3>, features: Tensor<4>) -> Tensor<4> {
         let x = self.heatmap.forward(points) * features; // [b, k, 58, 58]
+        if self.fast(&x) {
+            let x = fast_deconv(&self.deconv1, x); // [b, 32, 60, 60]
+            let x = fast_deconv(&self.deconv2, x); // [b, 16, 62, 62]
+            return fast_deconv(&self.deconv3, x); // [b, 3, 64, 64]
+        }
         let x = leaky_relu(self.deconv1.forward(x), LEAKY_SLOPE); // [b, 32, 60, 60]
         let x = leaky_relu(self.deconv2.forward(x), LEAKY_SLOPE); // [b, 16, 62, 62]
         leaky_relu(self.deconv3.forward(x), LEAKY_SLOPE) // [b, 3, 64, 64]

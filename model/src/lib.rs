@@ -9,6 +9,8 @@
 //! - [`loss`]: masked per-modality sequence MSE and its weights;
 //! - [`data`] and [`normalize`]: the model's sequence type, [0.1, 0.9] normalisation,
 //!   mini-batches with input noise;
+//! - [`kernels`] and [`fastconv`]: host kernels for the 3×3 image layers and the burn
+//!   operation with its own backward that runs them (the fast training path);
 //! - [`train`]: seeded, resumable training with Adam and validation;
 //! - [`checkpoint`]: self-contained checkpoint files;
 //! - [`policy`]: the closed-loop rollout policy.
@@ -18,16 +20,20 @@ pub use burn;
 pub mod attention;
 pub mod checkpoint;
 pub mod data;
+pub mod fastconv;
+pub mod kernels;
 pub mod loss;
 pub mod model;
 pub mod normalize;
 pub mod policy;
+pub mod profile;
 pub mod recurrent;
 pub mod synthetic;
 pub mod train;
 
 pub use checkpoint::{Checkpoint, CheckpointError, TaskMetadata};
 pub use data::{Normalization, SequenceArrays, Sequences};
+pub use fastconv::Kernels;
 pub use model::{DplConfig, DplModel};
 pub use policy::{Policy, PolicyOutput, RawObservation};
 pub use recurrent::Variant;

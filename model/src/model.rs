@@ -189,6 +189,13 @@ pub fn at<const D: usize, const E: usize>(x: &Tensor<D>, t: usize) -> Tensor<E> 
 }
 
 impl DplModel {
+    /// Chooses the implementation of the image layers (encoders and decoder).
+    pub fn set_kernels(&mut self, kernels: crate::fastconv::Kernels) {
+        self.attention.set_kernels(kernels);
+        self.features.set_kernels(kernels);
+        self.decoder.set_kernels(kernels);
+    }
+
     /// The recurrent part.
     pub fn recurrent(&self) -> &RecurrentPart {
         &self.recurrent

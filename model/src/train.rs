@@ -7,6 +7,7 @@
 //! bit-identical weights on the same backend; a resumed run equals an uninterrupted one.
 
 use crate::data::{DataError, NoiseConfig, Normalization, Sequences, rng};
+use crate::fastconv::Kernels;
 use crate::loss::LossWeightsConfig;
 use crate::model::{DplConfig, DplModel, LossTerms};
 use burn::module::{ModuleMapper, Param, ParamId};
@@ -43,6 +44,10 @@ pub struct TrainConfig {
     /// Input noise.
     #[config(default = "NoiseConfig::new()")]
     pub noise: NoiseConfig,
+    /// Implementation of the image layers: `fast` (host kernels with their own backward
+    /// on burn-flex; burn's layers elsewhere) or `reference` (burn's layers everywhere).
+    #[config(default = "Kernels::Fast")]
+    pub kernels: Kernels,
 }
 
 /// One epoch's mean loss terms (per batch of sequences).
@@ -376,6 +381,7 @@ impl Trainer {
         if let Some(v) = validation {
             self.check_data(v)?;
         }
+        self.model.set_kernels(self.config.kernels);
         let epoch = self.epoch() + 1;
         let mut r = rng(self.config.seed, epoch as u64);
         let mut order: Vec<usize> = (0..train.len()).collect();
@@ -424,7 +430,8 @@ impl Trainer {
     pub fn evaluate(&self, data: &Sequences) -> Result<LossLog, TrainError> {
         self.check_data(data)?;
         let weights = self.config.loss.init();
-        let model = self.model.valid();
+        let mut model = self.model.valid();
+        model.set_kernels(self.config.kernels);
         let inner = self.device.clone().inner();
         let mut log = LossLog::default();
         let idx: Vec<usize> = (0..data.len()).collect();

@@ -54,16 +54,25 @@ pub enum BenchCommand {
         /// BURN_DEVICE overrides), `flex`, `ndarray` (slow: minutes per variant).
         #[arg(long, value_delimiter = ',', default_value = "default")]
         backends: Vec<String>,
+        /// Image-layer implementations, comma-separated: `reference` (burn's layers),
+        /// `fast` (the host kernels with their own backward, on flex).
+        #[arg(long, value_delimiter = ',', default_value = "reference,fast")]
+        kernels: Vec<String>,
         /// Sequences per batch.
         #[arg(long, default_value_t = 8)]
         batch: usize,
         /// Steps per sequence.
         #[arg(long, default_value_t = 20)]
         steps: usize,
-        /// Timed optimisation steps per variant (after one warm-up step).
+        /// Timed optimisation steps per variant (after two warm-up steps).
         #[arg(long, default_value_t = 3)]
         iterations: usize,
-        /// Print JSON: {"results": [{"backend", "variant", "frames_per_second"}]}.
+        /// Also time each part of the step (per layer forward and backward, recurrent
+        /// part, optimizer, data) and print the breakdown.
+        #[arg(long)]
+        breakdown: bool,
+        /// Print JSON: {"results": [{"backend", "kernels", "variant", "frames_per_second"}],
+        /// "breakdown": [...]}.
         #[arg(long)]
         json: bool,
     },
@@ -162,23 +171,34 @@ fn bench_demos(num: usize, json: bool) -> anyhow::Result<()> {
 
 fn bench_train(
     backends: &[String],
-    batch: usize,
-    steps: usize,
-    iterations: usize,
+    kernels: &[String],
+    shape: (usize, usize, usize),
+    breakdown: bool,
     json: bool,
 ) -> anyhow::Result<()> {
+    use dpl_model::Kernels;
     use dpl_model::burn::optim::{AdamConfig, GradientsParams};
     use dpl_model::burn::prelude::Device;
     use dpl_model::loss::LossWeightsConfig;
     use dpl_model::model::DplConfig;
+    use dpl_model::profile::{ProfileConfig, profile_step};
     use dpl_model::recurrent::Variant;
     use dpl_model::synthetic::moving_blob_batch;
+    let (batch, steps, iterations) = shape;
     anyhow::ensure!(
         batch > 0 && steps > 1 && iterations > 0,
         "--batch, --steps (> 1) and --iterations must be positive"
     );
+    let kernels: Vec<Kernels> = kernels
+        .iter()
+        .map(|k| {
+            k.parse()
+                .map_err(|e: String| anyhow::anyhow!("--kernels: {e}"))
+        })
+        .collect::<anyhow::Result<_>>()?;
     let weights = LossWeightsConfig::new().init();
     let mut results = Vec::new();
+    let mut profiles = Vec::new();
     for backend_name in backends {
         let base = match backend_name.as_str() {
             "default" => Device::default(),
@@ -193,36 +213,73 @@ fn bench_train(
         let device = base.autodiff();
         let backend = format!("{backend_name} ({device:?})");
         let data = moving_blob_batch(&device, batch, steps, 64);
-        for (name, variant) in [
-            ("i", Variant::Single),
-            ("ii", Variant::Separate),
-            ("iii", Variant::SensoryUnion),
-        ] {
-            let mut model = DplConfig::new(variant, 8).init(&device);
-            let mut optim = AdamConfig::new().init();
-            let mut elapsed = std::time::Duration::ZERO;
-            for k in 0..=iterations {
-                let start = Instant::now();
-                let loss = model.sequence_loss(&data, &data, &weights).total;
-                let grads = GradientsParams::from_grads(loss.backward(), &model);
-                model = optim.step(1e-3, model, grads);
-                if k > 0 {
-                    elapsed += start.elapsed();
+        for &k in &kernels {
+            for variant in Variant::ALL {
+                let mut model = DplConfig::new(variant, 8).init(&device);
+                model.set_kernels(k);
+                let mut optim = AdamConfig::new().init();
+                let mut elapsed = std::time::Duration::ZERO;
+                // Two warm-up steps (allocator and thread pool), then the timed ones.
+                for i in 0..iterations + 2 {
+                    let start = Instant::now();
+                    let loss = model.sequence_loss(&data, &data, &weights).total;
+                    let grads = GradientsParams::from_grads(loss.backward(), &model);
+                    model = optim.step(1e-3, model, grads);
+                    if i >= 2 {
+                        elapsed += start.elapsed();
+                    }
+                }
+                let fps = (batch * steps * iterations) as f64 / elapsed.as_secs_f64();
+                if !json {
+                    println!(
+                        "train: model {variant} {fps:.1} frames/s ({k} kernels, {batch} sequences × {steps} steps, {backend})"
+                    );
+                }
+                results.push(serde_json::json!({
+                    "backend": backend, "kernels": k.name(), "variant": variant.name(),
+                    "frames_per_second": fps,
+                }));
+                if breakdown {
+                    let rows = profile_step(
+                        &ProfileConfig {
+                            variant,
+                            kernels: k,
+                            batch,
+                            steps,
+                            iterations,
+                            points: 8,
+                            image_size: 64,
+                        },
+                        &device,
+                    );
+                    if !json {
+                        println!(
+                            "  {:<58} {:>5} {:>12} {:>12}",
+                            "part", "×", "forward ms", "backward ms"
+                        );
+                        for r in &rows {
+                            println!(
+                                "  {:<58} {:>5} {:>12.1} {:>12.1}",
+                                r.part, r.count, r.forward_ms, r.backward_ms
+                            );
+                        }
+                    }
+                    profiles.push(serde_json::json!({
+                        "backend": backend, "kernels": k.name(), "variant": variant.name(),
+                        "rows": rows.iter().map(|r| serde_json::json!({
+                            "part": r.part, "count": r.count,
+                            "forward_ms": r.forward_ms, "backward_ms": r.backward_ms,
+                        })).collect::<Vec<_>>(),
+                    }));
                 }
             }
-            let fps = (batch * steps * iterations) as f64 / elapsed.as_secs_f64();
-            if !json {
-                println!(
-                    "train: model ({name}) {fps:.1} frames/s ({batch} sequences × {steps} steps, {backend})"
-                );
-            }
-            results.push(
-            serde_json::json!({ "backend": backend, "variant": name, "frames_per_second": fps }),
-        );
         }
     }
     if json {
-        println!("{}", serde_json::json!({ "results": results }));
+        println!(
+            "{}",
+            serde_json::json!({ "results": results, "breakdown": profiles })
+        );
     }
     Ok(())
 }
@@ -305,11 +362,19 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Rollout { task, trials, json } => bench_rollout(&task, trials, json)?,
         BenchCommand::Train {
             backends,
+            kernels,
             batch,
             steps,
             iterations,
+            breakdown,
             json,
-        } => bench_train(&backends, batch, steps, iterations, json)?,
+        } => bench_train(
+            &backends,
+            &kernels,
+            (batch, steps, iterations),
+            breakdown,
+            json,
+        )?,
         BenchCommand::Demos { num, json } => bench_demos(num, json)?,
         BenchCommand::Render { size, frames, json } => bench_render(size, frames, json)?,
         BenchCommand::Physics { dt, steps, json } => {

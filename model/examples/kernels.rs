@@ -1,0 +1,57 @@
+//! Times the host kernels of the Table-I image layers (forward, backward) at 64×64:
+//! `cargo run --release -p dpl-model --example kernels [frames]`.
+use dpl_model::kernels::{Conv3x3, ConvKind};
+use std::time::Instant;
+
+fn main() {
+    let frames: usize = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(64);
+    let layers = [
+        ("conv1 3→16", ConvKind::Conv, 3, 16, 64),
+        ("conv2 16→32", ConvKind::Conv, 16, 32, 62),
+        ("conv3 32→8", ConvKind::Conv, 32, 8, 60),
+        ("deconv1 8→32", ConvKind::Transposed, 8, 32, 58),
+        ("deconv2 32→16", ConvKind::Transposed, 32, 16, 60),
+        ("deconv3 16→3", ConvKind::Transposed, 16, 3, 62),
+    ];
+    let only = std::env::args().nth(2);
+    println!("{frames} frames, {} threads", rayon::current_num_threads());
+    for (name, kind, ci, co, side) in layers {
+        if only.as_deref().is_some_and(|o| !name.starts_with(o)) {
+            continue;
+        }
+        let l = Conv3x3 {
+            kind,
+            channels_in: ci,
+            channels_out: co,
+            height: side,
+            width: side,
+            slope: Some(0.3),
+        };
+        let x: Vec<f32> = (0..frames * l.in_len())
+            .map(|i| (i % 7) as f32 * 0.1)
+            .collect();
+        let w: Vec<f32> = (0..l.weight_len())
+            .map(|i| (i % 5) as f32 * 0.01 - 0.02)
+            .collect();
+        let b = vec![0.01; co];
+        let y = l.forward(frames, &x, &w, &b);
+        let t = Instant::now();
+        let y2 = l.forward(frames, &x, &w, &b);
+        let fwd = t.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        let g = l.backward(frames, &x, &w, &y, &y2);
+        let bwd = t.elapsed().as_secs_f64() * 1e3;
+        let flop = 2.0
+            * (l.out_height().min(l.height) * l.out_width().min(l.width) * 9 * ci * co) as f64
+            * frames as f64;
+        println!(
+            "{name:<14} fwd {fwd:7.1} ms ({:5.1} GFLOP/s)  bwd {bwd:7.1} ms ({:5.1} GFLOP/s) {}",
+            flop / fwd / 1e6,
+            2.0 * flop / bwd / 1e6,
+            g.bias[0]
+        );
+    }
+}

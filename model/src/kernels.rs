@@ -1,0 +1,809 @@
+//! Host kernels for the model's 3×3, stride-1, unpadded convolutions and transposed
+//! convolutions with a fused LeakyReLU: forward and backward on whole `f32` buffers.
+//!
+//! Every layer of the image path (two encoder routes 3→16→32→K, decoder K→32→16→3) is such
+//! a layer. Each of the three products is a valid 3×3 correlation, im2col and one matrix
+//! product (`gemm`) per row tile of a frame:
+//!
+//! | layer | forward | dX | dW |
+//! |---|---|---|---|
+//! | conv `[co, ci, 3, 3]` | `W · im2col(X)` | `W̃ · im2col(pad₂ dZ)` | `dZ · im2col(X)ᵀ` |
+//! | transposed `[ci, co, 3, 3]` | `W̃ · im2col(pad₂ X)` | `W · im2col(dZ)` | `X · im2col(dZ)ᵀ` |
+//!
+//! (W̃: W flipped and with its two channel axes swapped; pad₂: a border of two zeros).
+//! Where the padded input has more channels than the output (conv dX with co > ci,
+//! transposed forward with ci > co), the adjoint form `col2im(Wᵀ · ·)` is used instead,
+//! so the im2col matrix is always the smaller one. im2col runs on row tiles small enough
+//! to stay in L2. `dZ = dY ⊙ LeakyReLU′` is computed from the activated output (the slope is positive,
+//! so the output's sign is the pre-activation's). Frames run in parallel on rayon; the
+//! weight and bias gradients are summed over fixed chunks of frames and then over the
+//! chunks in order, so results are bit-identical for any number of threads.
+//!
+//! Layout: NCHW, contiguous. The matrix products use the `gemm` crate (the one burn-flex
+//! uses), single-threaded inside each frame task.
+
+use rayon::prelude::*;
+
+/// Frames whose weight gradients are accumulated together before the ordered sum over
+/// chunks (fixed, so the summation order never depends on the thread count).
+const CHUNK_FRAMES: usize = 4;
+
+/// Which of the two layer kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConvKind {
+    /// Convolution, weights `[co, ci, 3, 3]`, `[h, w]` → `[h − 2, w − 2]`.
+    Conv,
+    /// Transposed convolution, weights `[ci, co, 3, 3]`, `[h, w]` → `[h + 2, w + 2]`.
+    Transposed,
+}
+
+/// One 3×3 stride-1 unpadded layer: kind, channels and the input's spatial size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conv3x3 {
+    /// Convolution or transposed convolution.
+    pub kind: ConvKind,
+    /// Input channels.
+    pub channels_in: usize,
+    /// Output channels.
+    pub channels_out: usize,
+    /// Input height.
+    pub height: usize,
+    /// Input width.
+    pub width: usize,
+    /// LeakyReLU negative slope applied to the output (`None`: no activation).
+    pub slope: Option<f32>,
+}
+
+/// Gradients of one layer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Conv3x3Grads {
+    /// Input gradient, the input's shape.
+    pub input: Vec<f32>,
+    /// Weight gradient, the weight's shape.
+    pub weight: Vec<f32>,
+    /// Bias gradient `[co]`.
+    pub bias: Vec<f32>,
+}
+
+impl Conv3x3 {
+    /// Output height.
+    pub fn out_height(&self) -> usize {
+        match self.kind {
+            ConvKind::Conv => self.height - 2,
+            ConvKind::Transposed => self.height + 2,
+        }
+    }
+
+    /// Output width.
+    pub fn out_width(&self) -> usize {
+        match self.kind {
+            ConvKind::Conv => self.width - 2,
+            ConvKind::Transposed => self.width + 2,
+        }
+    }
+
+    /// Values per input frame.
+    pub fn in_len(&self) -> usize {
+        self.channels_in * self.height * self.width
+    }
+
+    /// Values per output frame.
+    pub fn out_len(&self) -> usize {
+        self.channels_out * self.out_height() * self.out_width()
+    }
+
+    /// Number of weights.
+    pub fn weight_len(&self) -> usize {
+        self.channels_in * self.channels_out * 9
+    }
+
+    fn check(&self, frames: usize, x: &[f32], w: &[f32], b: &[f32]) {
+        assert!(
+            self.height >= 3 || self.kind == ConvKind::Transposed,
+            "3×3 convolution of a {}×{} input",
+            self.height,
+            self.width
+        );
+        assert!(
+            self.width >= 3 || self.kind == ConvKind::Transposed,
+            "3×3 convolution of a {}×{} input",
+            self.height,
+            self.width
+        );
+        assert_eq!(x.len(), frames * self.in_len(), "input size");
+        assert_eq!(w.len(), self.weight_len(), "weight size");
+        assert_eq!(b.len(), self.channels_out, "bias size");
+    }
+
+    /// Forward over `frames` frames: `[n, ci, h, w]` → `[n, co, h′, w′]`.
+    ///
+    /// # Panics
+    /// If a buffer's length does not match the layer and `frames`.
+    pub fn forward(&self, frames: usize, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
+        self.check(frames, x, w, b);
+        let (ci, co, h, wd) = (self.channels_in, self.channels_out, self.height, self.width);
+        let (oh, ow) = (self.out_height(), self.out_width());
+        // A convolution correlates x with W; a transposed one correlates x padded by 2
+        // with W flipped and transposed.
+        let gather = self.kind == ConvKind::Conv || ci <= co;
+        let w_gather = match self.kind {
+            ConvKind::Conv => w.to_vec(),
+            ConvKind::Transposed if gather => flip_transpose(w, ci, co),
+            ConvKind::Transposed => Vec::new(),
+        };
+        let mut y = vec![0.0f32; frames * self.out_len()];
+        y.par_chunks_mut(self.out_len())
+            .zip(x.par_chunks(self.in_len()))
+            .for_each_init(Scratch::default, |scratch, (y, x)| {
+                for (o, plane) in y.chunks_mut(oh * ow).enumerate() {
+                    plane.fill(b[o]);
+                }
+                let wm = Mat::rows(&w_gather, co, 9 * ci);
+                match self.kind {
+                    ConvKind::Conv => correlate(x, ci, h, wd, wm, y, &mut scratch.cols),
+                    ConvKind::Transposed if gather => {
+                        pad2(x, ci, h, wd, &mut scratch.padded);
+                        correlate(&scratch.padded, ci, h + 4, wd + 4, wm, y, &mut scratch.cols);
+                    }
+                    ConvKind::Transposed => {
+                        let wt = Mat::rows(w, ci, 9 * co).t();
+                        scatter(x, h, wd, wt, co, y, &mut scratch.cols);
+                    }
+                }
+                if let Some(slope) = self.slope {
+                    for v in y.iter_mut() {
+                        if *v < 0.0 {
+                            *v *= slope;
+                        }
+                    }
+                }
+            });
+        y
+    }
+
+    /// Backward over `frames` frames, from the input `x`, the activated output `y` (what
+    /// [`Self::forward`] returned) and the output gradient `dy`.
+    ///
+    /// # Panics
+    /// If a buffer's length does not match the layer and `frames`.
+    pub fn backward(
+        &self,
+        frames: usize,
+        x: &[f32],
+        w: &[f32],
+        y: &[f32],
+        dy: &[f32],
+    ) -> Conv3x3Grads {
+        self.check(frames, x, w, &vec![0.0; self.channels_out]);
+        assert_eq!(y.len(), frames * self.out_len(), "output size");
+        assert_eq!(dy.len(), frames * self.out_len(), "output gradient size");
+        let (ci, co, h, wd) = (self.channels_in, self.channels_out, self.height, self.width);
+        let (oh, ow) = (self.out_height(), self.out_width());
+        let (in_len, out_len) = (self.in_len(), self.out_len());
+        // dX: a convolution's is dZ padded by 2 correlated with W flipped and transposed,
+        // a transposed convolution's is dZ correlated with W as stored.
+        let gather = self.kind == ConvKind::Transposed || co <= ci;
+        let w_gather = match self.kind {
+            ConvKind::Conv if gather => flip_transpose(w, co, ci),
+            ConvKind::Conv => Vec::new(),
+            ConvKind::Transposed => w.to_vec(),
+        };
+        let mut dx = vec![0.0f32; frames * in_len];
+        let partials: Vec<(Vec<f32>, Vec<f32>)> = dx
+            .par_chunks_mut(CHUNK_FRAMES * in_len)
+            .zip(x.par_chunks(CHUNK_FRAMES * in_len))
+            .zip(y.par_chunks(CHUNK_FRAMES * out_len))
+            .zip(dy.par_chunks(CHUNK_FRAMES * out_len))
+            .map(|(((dx, x), y), dy)| {
+                let mut dw = vec![0.0f32; self.weight_len()];
+                let mut db = vec![0.0f32; co];
+                let mut dz = vec![0.0f32; out_len];
+                let mut scratch = Scratch::default();
+                let wm = Mat::rows(&w_gather, ci, 9 * co);
+                for f in 0..x.len() / in_len {
+                    let x = &x[f * in_len..(f + 1) * in_len];
+                    let dx = &mut dx[f * in_len..(f + 1) * in_len];
+                    let y = &y[f * out_len..(f + 1) * out_len];
+                    let dy = &dy[f * out_len..(f + 1) * out_len];
+                    match self.slope {
+                        Some(slope) => {
+                            for ((z, &g), &v) in dz.iter_mut().zip(dy).zip(y) {
+                                *z = if v > 0.0 { g } else { g * slope };
+                            }
+                        }
+                        None => dz.copy_from_slice(dy),
+                    }
+                    for (o, row) in dz.chunks(oh * ow).enumerate() {
+                        db[o] += row.iter().sum::<f32>();
+                    }
+                    match self.kind {
+                        ConvKind::Conv => {
+                            // dW[co, 9ci] += dZ[co, P] · im2col(x)ᵀ
+                            correlate_weight_grad(x, ci, h, wd, &dz, &mut dw, &mut scratch.cols);
+                            if gather {
+                                pad2(&dz, co, oh, ow, &mut scratch.padded);
+                                let (ph, pw) = (oh + 4, ow + 4);
+                                correlate(&scratch.padded, co, ph, pw, wm, dx, &mut scratch.cols);
+                            } else {
+                                let wt = Mat::rows(w, co, 9 * ci).t();
+                                scatter(&dz, oh, ow, wt, ci, dx, &mut scratch.cols);
+                            }
+                        }
+                        ConvKind::Transposed => {
+                            // dW[ci, 9co] += X[ci, P] · im2col(dZ)ᵀ
+                            correlate_weight_grad(&dz, co, oh, ow, x, &mut dw, &mut scratch.cols);
+                            correlate(&dz, co, oh, ow, wm, dx, &mut scratch.cols);
+                        }
+                    }
+                }
+                (dw, db)
+            })
+            .collect();
+        let mut weight = vec![0.0f32; self.weight_len()];
+        let mut bias = vec![0.0f32; co];
+        for (dw, db) in &partials {
+            for (a, b) in weight.iter_mut().zip(dw) {
+                *a += b;
+            }
+            for (a, b) in bias.iter_mut().zip(db) {
+                *a += b;
+            }
+        }
+        Conv3x3Grads {
+            input: dx,
+            weight,
+            bias,
+        }
+    }
+}
+
+/// Reusable buffers of one worker.
+#[derive(Debug, Default)]
+struct Scratch {
+    cols: Vec<f32>,
+    padded: Vec<f32>,
+}
+
+/// Floats in one tile's im2col buffer (~768 KB, within a core's L2 cache).
+const TILE_FLOATS: usize = 192 * 1024;
+
+/// Output rows per tile of a correlation over `channels` input channels, `ow` wide.
+fn tile_rows(channels: usize, oh: usize, ow: usize) -> usize {
+    (TILE_FLOATS / (9 * channels * ow).max(1)).clamp(1, oh.max(1))
+}
+
+/// `W′[b, (a, ki, kj)] = W[a, b, 2 − ki, 2 − kj]` for `W` of shape `[na, nb, 3, 3]`.
+fn flip_transpose(w: &[f32], na: usize, nb: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; w.len()];
+    for a in 0..na {
+        for b in 0..nb {
+            for k in 0..9 {
+                out[(b * na + a) * 9 + k] = w[(a * nb + b) * 9 + (8 - k)];
+            }
+        }
+    }
+    out
+}
+
+/// `x` `[c, h, w]` with a border of two zeros: `[c, h + 4, w + 4]` into `out`.
+fn pad2(x: &[f32], channels: usize, h: usize, w: usize, out: &mut Vec<f32>) {
+    let (ph, pw) = (h + 4, w + 4);
+    out.clear();
+    out.resize(channels * ph * pw, 0.0);
+    for c in 0..channels {
+        for i in 0..h {
+            let src = &x[(c * h + i) * w..][..w];
+            out[(c * ph + i + 2) * pw + 2..][..w].copy_from_slice(src);
+        }
+    }
+}
+
+/// Valid 3×3 correlation, accumulated into `out` `[co, (h − 2)(w − 2)]`:
+/// `out += W[co, 9c] · im2col(x)`, row tile by row tile.
+fn correlate(
+    x: &[f32],
+    channels: usize,
+    h: usize,
+    w: usize,
+    weights: Mat<'_>,
+    out: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    let (oh, ow) = (h - 2, w - 2);
+    let rows = tile_rows(channels, oh, ow);
+    cols.resize(9 * channels * rows * ow, 0.0);
+    for i0 in (0..oh).step_by(rows) {
+        let r = rows.min(oh - i0);
+        let n = r * ow;
+        let cols = &mut cols[..9 * channels * n];
+        im2col(x, channels, h, w, i0, r, cols);
+        matmul(
+            &mut out[i0 * ow..],
+            oh * ow,
+            weights,
+            Mat::rows(cols, 9 * channels, n),
+            true,
+        );
+    }
+}
+
+/// The weight gradient of [`correlate`]: `dw[co, 9c] += g[co, P] · im2col(x)ᵀ`, where `g`
+/// is the gradient at the `(h − 2)(w − 2)` output positions.
+fn correlate_weight_grad(
+    x: &[f32],
+    channels: usize,
+    h: usize,
+    w: usize,
+    g: &[f32],
+    dw: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    let (oh, ow) = (h - 2, w - 2);
+    let p = oh * ow;
+    let co = g.len() / p;
+    let rows = tile_rows(channels, oh, ow);
+    cols.resize(9 * channels * rows * ow, 0.0);
+    for i0 in (0..oh).step_by(rows) {
+        let r = rows.min(oh - i0);
+        let n = r * ow;
+        let cols = &mut cols[..9 * channels * n];
+        im2col(x, channels, h, w, i0, r, cols);
+        matmul(
+            dw,
+            9 * channels,
+            Mat::strided(&g[i0 * ow..], co, n, p),
+            Mat::rows(cols, 9 * channels, n).t(),
+            true,
+        );
+    }
+}
+
+/// The adjoint form of a valid correlation, accumulated into `out` `[co, h + 2, w + 2]`:
+/// `out += col2im(Wᵀ[9co, c] · x)` for `x` `[c, h·w]`, row tile by row tile. Cheaper than
+/// [`correlate`] on the padded input when the output has fewer channels than `x`.
+fn scatter(
+    x: &[f32],
+    h: usize,
+    w: usize,
+    weights_t: Mat<'_>,
+    co: usize,
+    out: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    let c = weights_t.cols;
+    let p = h * w;
+    let rows = tile_rows(co, h, w);
+    cols.resize(9 * co * rows * w, 0.0);
+    for i0 in (0..h).step_by(rows) {
+        let r = rows.min(h - i0);
+        let n = r * w;
+        let cols = &mut cols[..9 * co * n];
+        matmul(
+            cols,
+            n,
+            weights_t,
+            Mat::strided(&x[i0 * w..], c, n, p),
+            false,
+        );
+        col2im(cols, co, h + 2, w + 2, i0, r, out);
+    }
+}
+
+/// The adjoint of [`im2col`]: `x[c, i + ki, j + kj] += cols[(c, ki, kj), (i − i0, j)]`.
+fn col2im(
+    cols: &[f32],
+    channels: usize,
+    h: usize,
+    w: usize,
+    i0: usize,
+    rows: usize,
+    x: &mut [f32],
+) {
+    let ow = w - 2;
+    let p = rows * ow;
+    for c in 0..channels {
+        let plane = &mut x[c * h * w..(c + 1) * h * w];
+        for ki in 0..3 {
+            for kj in 0..3 {
+                let row = &cols[((c * 3 + ki) * 3 + kj) * p..][..p];
+                for i in 0..rows {
+                    let dst = &mut plane[(i0 + i + ki) * w + kj..][..ow];
+                    for (d, s) in dst.iter_mut().zip(&row[i * ow..(i + 1) * ow]) {
+                        *d += s;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `cols[(c, ki, kj), (i − i0, j)] = x[c, i + ki, j + kj]` for the output rows
+/// `i0 .. i0 + rows` of a 3×3 window over a `[c, h, w]` frame.
+fn im2col(
+    x: &[f32],
+    channels: usize,
+    h: usize,
+    w: usize,
+    i0: usize,
+    rows: usize,
+    cols: &mut [f32],
+) {
+    let ow = w - 2;
+    let p = rows * ow;
+    for c in 0..channels {
+        let plane = &x[c * h * w..(c + 1) * h * w];
+        for ki in 0..3 {
+            for kj in 0..3 {
+                let row = &mut cols[((c * 3 + ki) * 3 + kj) * p..][..p];
+                for i in 0..rows {
+                    let src = &plane[(i0 + i + ki) * w + kj..][..ow];
+                    row[i * ow..(i + 1) * ow].copy_from_slice(src);
+                }
+            }
+        }
+    }
+}
+
+/// A matrix view over a slice: `rows × cols` with explicit strides.
+#[derive(Debug, Clone, Copy)]
+struct Mat<'a> {
+    data: &'a [f32],
+    rows: usize,
+    cols: usize,
+    row_stride: usize,
+    col_stride: usize,
+}
+
+impl<'a> Mat<'a> {
+    /// A row-major `rows × cols` matrix.
+    fn rows(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        Self {
+            data,
+            rows,
+            cols,
+            row_stride: cols,
+            col_stride: 1,
+        }
+    }
+
+    /// A `rows × cols` matrix whose rows start `row_stride` apart.
+    fn strided(data: &'a [f32], rows: usize, cols: usize, row_stride: usize) -> Self {
+        Self {
+            data,
+            rows,
+            cols,
+            row_stride,
+            col_stride: 1,
+        }
+    }
+
+    /// The transpose (a view).
+    fn t(self) -> Self {
+        Self {
+            data: self.data,
+            rows: self.cols,
+            cols: self.rows,
+            row_stride: self.col_stride,
+            col_stride: self.row_stride,
+        }
+    }
+
+    /// Every element the view can address lies in `data`.
+    fn in_bounds(&self) -> bool {
+        self.rows == 0
+            || self.cols == 0
+            || (self.rows - 1) * self.row_stride + (self.cols - 1) * self.col_stride
+                < self.data.len()
+    }
+}
+
+/// `dst = lhs · rhs` (or `dst += lhs · rhs` with `accumulate`), `dst` row-major with rows
+/// `dst_stride` apart.
+fn matmul(dst: &mut [f32], dst_stride: usize, lhs: Mat<'_>, rhs: Mat<'_>, accumulate: bool) {
+    let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
+    assert_eq!(rhs.rows, k, "inner dimensions");
+    assert!(dst_stride >= n, "destination stride");
+    assert!(
+        lhs.in_bounds() && rhs.in_bounds(),
+        "matrix views out of bounds: {}×{} (stride {}, {}) of {}, {}×{} (stride {}, {}) of {}",
+        lhs.rows,
+        lhs.cols,
+        lhs.row_stride,
+        lhs.col_stride,
+        lhs.data.len(),
+        rhs.rows,
+        rhs.cols,
+        rhs.row_stride,
+        rhs.col_stride,
+        rhs.data.len()
+    );
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!((m - 1) * dst_stride + n <= dst.len(), "destination size");
+    if k == 0 {
+        if !accumulate {
+            for row in dst.chunks_mut(dst_stride).take(m) {
+                row[..n].fill(0.0);
+            }
+        }
+        return;
+    }
+    gemm_call(dst, dst_stride, (m, n, k), lhs, rhs, accumulate);
+}
+
+#[allow(unsafe_code)]
+fn gemm_call(
+    dst: &mut [f32],
+    dst_stride: usize,
+    (m, n, k): (usize, usize, usize),
+    lhs: Mat<'_>,
+    rhs: Mat<'_>,
+    accumulate: bool,
+) {
+    let s = |v: usize| v as isize;
+    // SAFETY: `matmul` checked that every element addressed by the views (rows × cols with
+    // their strides) lies inside `lhs.data` / `rhs.data`, and that `dst` holds the m × n
+    // result with rows `dst_stride` apart; the three slices are distinct borrows, so
+    // nothing aliases.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            s(dst_stride),
+            accumulate,
+            lhs.data.as_ptr(),
+            s(lhs.col_stride),
+            s(lhs.row_stride),
+            rhs.data.as_ptr(),
+            s(rhs.col_stride),
+            s(rhs.row_stride),
+            1.0f32,
+            1.0f32,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Direct (loop) convolution, the definition.
+    fn direct(layer: &Conv3x3, frames: usize, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
+        let (ci, co, h, wd) = (
+            layer.channels_in,
+            layer.channels_out,
+            layer.height,
+            layer.width,
+        );
+        let (oh, ow) = (layer.out_height(), layer.out_width());
+        let mut y = vec![0.0f32; frames * layer.out_len()];
+        for f in 0..frames {
+            for o in 0..co {
+                for i in 0..oh {
+                    for j in 0..ow {
+                        let mut acc = b[o] as f64;
+                        for c in 0..ci {
+                            for ki in 0..3 {
+                                for kj in 0..3 {
+                                    let (xi, xj, wv) = match layer.kind {
+                                        ConvKind::Conv => (
+                                            i as isize + ki as isize,
+                                            j as isize + kj as isize,
+                                            w[((o * ci + c) * 3 + ki) * 3 + kj],
+                                        ),
+                                        ConvKind::Transposed => (
+                                            i as isize - ki as isize,
+                                            j as isize - kj as isize,
+                                            w[((c * co + o) * 3 + ki) * 3 + kj],
+                                        ),
+                                    };
+                                    if xi < 0 || xj < 0 || xi >= h as isize || xj >= wd as isize {
+                                        continue;
+                                    }
+                                    let xv = x[((f * ci + c) * h + xi as usize) * wd + xj as usize];
+                                    acc += (xv * wv) as f64;
+                                }
+                            }
+                        }
+                        let mut v = acc as f32;
+                        if let Some(s) = layer.slope
+                            && v < 0.0
+                        {
+                            v *= s;
+                        }
+                        y[((f * co + o) * oh + i) * ow + j] = v;
+                    }
+                }
+            }
+        }
+        y
+    }
+
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                let v = (i as u32).wrapping_mul(2_654_435_761).wrapping_add(seed) >> 8;
+                (v % 2000) as f32 / 1000.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn layers() -> Vec<Conv3x3> {
+        let mut out = Vec::new();
+        for kind in [ConvKind::Conv, ConvKind::Transposed] {
+            for slope in [None, Some(0.3)] {
+                out.push(Conv3x3 {
+                    kind,
+                    channels_in: 3,
+                    channels_out: 5,
+                    height: 7,
+                    width: 9,
+                    slope,
+                });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn forward_matches_the_direct_definition() {
+        // Many channels and wide rows: several row tiles, the last one partial.
+        let tiled = [ConvKind::Conv, ConvKind::Transposed].map(|kind| Conv3x3 {
+            kind,
+            channels_in: 40,
+            channels_out: 40,
+            height: 70,
+            width: 80,
+            slope: Some(0.3),
+        });
+        assert!(
+            tiled
+                .iter()
+                .all(|l| tile_rows(40, l.height, l.width) < l.height - 2)
+        );
+        for layer in layers().into_iter().chain(tiled) {
+            let frames = 6;
+            let x = values(frames * layer.in_len(), 1);
+            let w = values(layer.weight_len(), 2);
+            let b = values(layer.channels_out, 3);
+            let fast = layer.forward(frames, &x, &w, &b);
+            let slow = direct(&layer, frames, &x, &w, &b);
+            for (a, e) in fast.iter().zip(&slow) {
+                assert!((a - e).abs() < 1e-4, "{layer:?}: {a} vs {e}");
+            }
+        }
+    }
+
+    /// Gradients of the linear layers against central finite differences of L = Σ y ⊙ r
+    /// (the LeakyReLU's kink would spoil differences; it is checked separately below).
+    #[test]
+    fn backward_matches_finite_differences() {
+        for layer in layers().into_iter().filter(|l| l.slope.is_none()) {
+            let frames = 5; // crosses a chunk boundary
+            let x = values(frames * layer.in_len(), 4);
+            let w = values(layer.weight_len(), 5);
+            let b = values(layer.channels_out, 6);
+            let r = values(frames * layer.out_len(), 7);
+            let loss = |x: &[f32], w: &[f32], b: &[f32]| -> f64 {
+                direct(&layer, frames, x, w, b)
+                    .iter()
+                    .zip(&r)
+                    .map(|(y, r)| (*y as f64) * (*r as f64))
+                    .sum()
+            };
+            let y = layer.forward(frames, &x, &w, &b);
+            let g = layer.backward(frames, &x, &w, &y, &r);
+            let eps = 1e-2f32;
+            let numeric = |which: usize, i: usize| {
+                let (mut xp, mut wp, mut bp) = (x.clone(), w.clone(), b.clone());
+                let (mut xm, mut wm, mut bm) = (x.clone(), w.clone(), b.clone());
+                match which {
+                    0 => {
+                        xp[i] += eps;
+                        xm[i] -= eps;
+                    }
+                    1 => {
+                        wp[i] += eps;
+                        wm[i] -= eps;
+                    }
+                    _ => {
+                        bp[i] += eps;
+                        bm[i] -= eps;
+                    }
+                }
+                (loss(&xp, &wp, &bp) - loss(&xm, &wm, &bm)) / (2.0 * eps as f64)
+            };
+            for i in (0..x.len()).step_by(7) {
+                let n = numeric(0, i);
+                assert!(
+                    (g.input[i] as f64 - n).abs() < 2e-2,
+                    "{layer:?} dx[{i}] {} vs {n}",
+                    g.input[i]
+                );
+            }
+            for i in 0..w.len() {
+                let n = numeric(1, i);
+                assert!((g.weight[i] as f64 - n).abs() < 5e-2, "{layer:?} dw[{i}]");
+            }
+            for i in 0..b.len() {
+                let n = numeric(2, i);
+                assert!((g.bias[i] as f64 - n).abs() < 5e-2, "{layer:?} db[{i}]");
+            }
+        }
+    }
+
+    /// With the activation, the gradients are the linear layer's for dY ⊙ LeakyReLU′(Y).
+    #[test]
+    fn activation_gradient_is_the_masked_linear_gradient() {
+        for layer in layers().into_iter().filter(|l| l.slope.is_some()) {
+            let linear = Conv3x3 {
+                slope: None,
+                ..layer
+            };
+            let frames = 5;
+            let x = values(frames * layer.in_len(), 12);
+            let w = values(layer.weight_len(), 13);
+            let b = values(layer.channels_out, 14);
+            let dy = values(frames * layer.out_len(), 15);
+            let y = layer.forward(frames, &x, &w, &b);
+            let z = linear.forward(frames, &x, &w, &b);
+            for (a, z) in y.iter().zip(&z) {
+                let expect = if *z < 0.0 { 0.3 * z } else { *z };
+                assert!((a - expect).abs() < 1e-6);
+            }
+            let masked: Vec<f32> = dy
+                .iter()
+                .zip(&y)
+                .map(|(g, y)| if *y > 0.0 { *g } else { 0.3 * g })
+                .collect();
+            let g = layer.backward(frames, &x, &w, &y, &dy);
+            let e = linear.backward(frames, &x, &w, &z, &masked);
+            assert_eq!(g, e, "{layer:?}");
+        }
+    }
+
+    #[test]
+    fn results_do_not_depend_on_the_thread_count() {
+        let layer = Conv3x3 {
+            kind: ConvKind::Conv,
+            channels_in: 4,
+            channels_out: 6,
+            height: 12,
+            width: 10,
+            slope: Some(0.3),
+        };
+        let frames = 11;
+        let x = values(frames * layer.in_len(), 8);
+        let w = values(layer.weight_len(), 9);
+        let b = values(6, 10);
+        let dy = values(frames * layer.out_len(), 11);
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map(|pool| {
+                    pool.install(|| {
+                        let y = layer.forward(frames, &x, &w, &b);
+                        let g = layer.backward(frames, &x, &w, &y, &dy);
+                        (y, g)
+                    })
+                })
+        };
+        let (Ok(one), Ok(three)) = (run(1), run(3)) else {
+            panic!("thread pools");
+        };
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&one.0), bits(&three.0));
+        assert_eq!(bits(&one.1.input), bits(&three.1.input));
+        assert_eq!(bits(&one.1.weight), bits(&three.1.weight));
+        assert_eq!(bits(&one.1.bias), bits(&three.1.bias));
+    }
+}
