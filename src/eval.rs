@@ -6,7 +6,7 @@
 use crate::Error;
 use crate::metrics::{jerk_sum, mean_std, pca3};
 use crate::plot::{LinePlot, Series};
-use crate::rollout::{RolloutOptions, Trial, rollout};
+use crate::rollout::{RolloutOptions, Trial, guarded, rollout};
 use dpl_model::{Checkpoint, Policy};
 use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_tasks::{DemoOptions, Task, run_demo};
@@ -161,8 +161,10 @@ pub fn evaluate(
                         hidden: i == 0 && options.pca_dir.is_some(),
                         alpha: options.alpha,
                     };
-                    let mut trial =
-                        rollout(task_ref, &placements[i], i, seeds[i], policy, renderer, ro)?;
+                    let (p, seed) = (&placements[i], seeds[i]);
+                    let mut trial = guarded(i, seed, p, || {
+                        rollout(task_ref, p, i, seed, policy, renderer, ro)
+                    });
                     if let Some(dir) = &options.gif_dir
                         && !trial.frames.is_empty()
                     {
@@ -198,7 +200,9 @@ pub fn evaluate(
     });
     let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
     for (t, demo) in trials.iter_mut().zip(&demos) {
-        if let Some((_, q, dt)) = demo {
+        if let Some((_, q, dt)) = demo
+            && !t.joints.is_empty()
+        {
             t.tracking_error = tracking_error(&t.joints, q, control_dt, *dt);
         }
     }
@@ -244,22 +248,21 @@ pub fn evaluate(
         }
     }
     let successes = trials.iter().filter(|t| t.success).count();
-    let simulated: f64 = trials.iter().map(|t| t.duration).sum();
+    // Faulted episodes have no metrics (NaN): the statistics are over the others, the
+    // success rate over all.
+    let finite = |f: fn(&Trial) -> f64| -> Vec<f64> {
+        trials.iter().map(f).filter(|v| v.is_finite()).collect()
+    };
+    let simulated: f64 = finite(|t| t.duration).iter().sum();
     Ok(EvalReport {
         task: task.name().to_string(),
         model: ckpt.meta.model.variant.name().to_string(),
         epochs: ckpt.meta.epoch,
         seed: options.seed,
         success_rate: successes as f64 / trials.len() as f64,
-        jerk: Stat::of(&trials.iter().map(|t| t.jerk).collect::<Vec<_>>()),
-        attention_rate: Stat::of(&trials.iter().map(|t| t.attention_rate).collect::<Vec<_>>()),
-        tracking_error: Stat::of(
-            &trials
-                .iter()
-                .map(|t| t.tracking_error)
-                .filter(|v| v.is_finite())
-                .collect::<Vec<_>>(),
-        ),
+        jerk: Stat::of(&finite(|t| t.jerk)),
+        attention_rate: Stat::of(&finite(|t| t.attention_rate)),
+        tracking_error: Stat::of(&finite(|t| t.tracking_error)),
         demo_jerk: Stat::of(&demo_jerk),
         failures,
         pca,

@@ -39,6 +39,57 @@ pub struct RolloutOptions {
     pub alpha: f64,
 }
 
+impl Trial {
+    /// An episode that ended on an error or a panic: failed, its metrics NaN.
+    pub fn faulted(
+        index: usize,
+        seed: u64,
+        placement: &Placement,
+        failure: Failure,
+        message: String,
+    ) -> Self {
+        Self {
+            index,
+            seed,
+            offset: [placement.dx, placement.dy],
+            success: false,
+            progress: f64::NAN,
+            duration: f64::NAN,
+            failure: Some(failure),
+            error: Some(message),
+            jerk: f64::NAN,
+            attention_rate: f64::NAN,
+            model_steps: 0,
+            tracking_error: f64::NAN,
+            joints: Vec::new(),
+            hidden: Vec::new(),
+            frames: Vec::new(),
+        }
+    }
+}
+
+/// Runs one episode so that a fault ends only that episode: an error becomes a
+/// [`Failure::Error`] trial and a panic a [`Failure::Panic`] trial, each with its message.
+pub fn guarded(
+    index: usize,
+    seed: u64,
+    placement: &Placement,
+    episode: impl FnOnce() -> Result<Trial, crate::Error>,
+) -> Trial {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(episode)) {
+        Ok(Ok(trial)) => trial,
+        Ok(Err(e)) => Trial::faulted(index, seed, placement, Failure::Error, e.to_string()),
+        Err(panic) => {
+            let message = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_string()))
+                .unwrap_or_else(|| "panic without a message".into());
+            Trial::faulted(index, seed, placement, Failure::Panic, message)
+        }
+    }
+}
+
 impl Default for RolloutOptions {
     fn default() -> Self {
         Self {
@@ -59,6 +110,11 @@ pub enum Failure {
     BlowUp,
     /// The model produced NaN or infinity.
     NanOutput,
+    /// The episode stopped on an error (e.g. a command the robot refused); the message is
+    /// in [`Trial::error`].
+    Error,
+    /// The episode panicked; the message is in [`Trial::error`].
+    Panic,
 }
 
 impl Failure {
@@ -68,6 +124,8 @@ impl Failure {
             Self::Timeout => "timeout",
             Self::BlowUp => "blow-up",
             Self::NanOutput => "nan-output",
+            Self::Error => "error",
+            Self::Panic => "panic",
         }
     }
 }
@@ -89,6 +147,9 @@ pub struct Trial {
     pub duration: f64,
     /// Why it failed.
     pub failure: Option<Failure>,
+    /// The error or panic message of a [`Failure::Error`] / [`Failure::Panic`] episode.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
     /// Jerk sum of the TCP at 50 Hz (m²/s⁶).
     pub jerk: f64,
     /// Attention time-varying rate (1/s).
@@ -260,6 +321,7 @@ pub fn rollout(
         index,
         seed,
         offset: [placement.dx, placement.dy],
+        error: None,
         success,
         progress: task.progress(&scene),
         duration: scene.world.time(),
@@ -272,4 +334,46 @@ pub fn rollout(
         hidden,
         frames,
     })
+}
+
+#[cfg(test)]
+mod fault_tests {
+    use super::*;
+    use dpl_tasks::placement::Split;
+
+    fn placement() -> Placement {
+        Placement {
+            dx: 0.01,
+            dy: -0.02,
+            split: Split::Evaluation,
+        }
+    }
+
+    #[test]
+    fn an_error_or_a_panic_fails_only_that_episode() {
+        let p = placement();
+        let ok = guarded(0, 1, &p, || {
+            Ok(Trial::faulted(0, 1, &p, Failure::Timeout, "x".into()))
+        });
+        assert_eq!(ok.failure, Some(Failure::Timeout));
+        let err = guarded(3, 7, &p, || Err(crate::Error::Run("servo refused".into())));
+        assert_eq!(err.failure, Some(Failure::Error));
+        assert_eq!((err.index, err.seed, err.offset), (3, 7, [0.01, -0.02]));
+        assert!(
+            err.error
+                .as_deref()
+                .is_some_and(|m| m.contains("servo refused"))
+        );
+        assert!(!err.success && err.jerk.is_nan());
+        let panicked = guarded(4, 8, &p, || -> Result<Trial, crate::Error> {
+            panic!("index out of bounds in episode {}", 4)
+        });
+        assert_eq!(panicked.failure, Some(Failure::Panic));
+        assert!(
+            panicked
+                .error
+                .as_deref()
+                .is_some_and(|m| m.contains("episode 4"))
+        );
+    }
 }

@@ -129,7 +129,7 @@ impl Checkpoint {
             .map_err(weights_error)?
             .to_vec();
         let optimizer = if optimizer {
-            trainer.optim.into_bytes().map_err(weights_error)?.to_vec()
+            canonical_pack(trainer.optim.into_bytes().map_err(weights_error)?)?
         } else {
             Vec::new()
         };
@@ -294,4 +294,23 @@ impl Checkpoint {
             device: device.clone(),
         })
     }
+}
+
+/// The optimizer state with its tensors sorted by name: burn writes them in the order of a
+/// hash map, which differs from process to process, so the same training would otherwise
+/// give different `last.ckpt` bytes (found by the pipeline determinism test).
+fn canonical_pack(bytes: Bytes) -> Result<Vec<u8>, CheckpointError> {
+    let reader = burn_pack::Reader::from_bytes(bytes).map_err(weights_error)?;
+    let scalars = reader.scalars().clone();
+    let metadata = reader.metadata().clone();
+    let mut tensors = reader.into_tensors().map_err(weights_error)?;
+    tensors.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut writer = burn_pack::Writer::new(tensors);
+    for (k, v) in &scalars {
+        writer = writer.with_scalar(k, *v);
+    }
+    for (k, v) in &metadata {
+        writer = writer.with_metadata(k, v);
+    }
+    Ok(writer.into_bytes().map_err(weights_error)?.to_vec())
 }
