@@ -125,7 +125,7 @@ pub struct ConvStack {
 }
 
 /// One convolution + LeakyReLU on the fast path (bias always present in our layers).
-fn fast_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+pub(crate) fn fast_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let bias = conv.bias.as_ref().map_or_else(
         || Tensor::zeros([conv.weight.dims()[0]], &x.device()),
         |b| b.val(),
@@ -134,7 +134,7 @@ fn fast_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 }
 
 /// One transposed convolution + LeakyReLU on the fast path.
-fn fast_deconv(conv: &ConvTranspose2d, x: Tensor<4>) -> Tensor<4> {
+pub(crate) fn fast_deconv(conv: &ConvTranspose2d, x: Tensor<4>) -> Tensor<4> {
     let bias = conv.bias.as_ref().map_or_else(
         || Tensor::zeros([conv.weight.dims()[1]], &x.device()),
         |b| b.val(),

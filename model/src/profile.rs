@@ -6,8 +6,9 @@
 
 use crate::TrainConfig;
 use crate::attention::{InverseSpatialSoftmaxConfig, LEAKY_SLOPE, SpatialSoftmaxConfig};
+use crate::attention::{fast_conv, fast_deconv};
 use crate::data::{NoiseConfig, rng};
-use crate::fastconv::{Kernels, conv3x3, fast_path_applies};
+use crate::fastconv::{Kernels, fast_path_applies};
 use crate::loss::LossWeightsConfig;
 use crate::model::{DplConfig, SequenceBatch};
 use crate::recurrent::Variant;
@@ -111,7 +112,6 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
             backward_ms,
         });
     };
-    let slope = LEAKY_SLOPE as f32;
     let fast =
         c.kernels == Kernels::Fast && fast_path_applies(&Tensor::zeros([1, 1, 1, 1], device));
     let path = if fast { "fast" } else { "reference" };
@@ -125,11 +125,7 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
         let x = filler([n, ci, side, side], device);
         let run = |conv: &Conv2d, x: Tensor<4>| {
             if fast {
-                let b = conv
-                    .bias
-                    .as_ref()
-                    .map_or_else(|| Tensor::zeros([co], &x.device()), |b| b.val());
-                conv3x3(x, conv.weight.val(), b, false, slope)
+                fast_conv(conv, x)
             } else {
                 leaky_relu(conv.forward(x), LEAKY_SLOPE)
             }
@@ -184,11 +180,7 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
         let x = filler([n, ci, side, side], device);
         let run = |conv: &ConvTranspose2d, x: Tensor<4>| {
             if fast {
-                let b = conv
-                    .bias
-                    .as_ref()
-                    .map_or_else(|| Tensor::zeros([co], &x.device()), |b| b.val());
-                conv3x3(x, conv.weight.val(), b, true, slope)
+                fast_deconv(conv, x)
             } else {
                 leaky_relu(conv.forward(x), LEAKY_SLOPE)
             }
