@@ -298,6 +298,27 @@ fn pad2(x: &[f32], channels: usize, h: usize, w: usize, out: &mut Vec<f32>) {
     }
 }
 
+/// Calls `f(i0, n, cols)` for each row tile of the valid 3×3 window over `x` `[c, h, w]`:
+/// output rows from `i0`, `n` output positions, `cols` = im2col of that tile `[9c, n]`.
+fn for_each_im2col_tile(
+    x: &[f32],
+    channels: usize,
+    h: usize,
+    w: usize,
+    cols: &mut Vec<f32>,
+    mut f: impl FnMut(usize, usize, &[f32]),
+) {
+    let (oh, ow) = (h - 2, w - 2);
+    let rows = tile_rows(channels, oh, ow);
+    cols.resize(9 * channels * rows * ow, 0.0);
+    for i0 in (0..oh).step_by(rows) {
+        let n = rows.min(oh - i0) * ow;
+        let cols = &mut cols[..9 * channels * n];
+        im2col(x, channels, h, w, i0, n / ow, cols);
+        f(i0, n, cols);
+    }
+}
+
 /// Valid 3×3 correlation, accumulated into `out` `[co, (h − 2)(w − 2)]`:
 /// `out += W[co, 9c] · im2col(x)`, row tile by row tile.
 fn correlate(
@@ -310,21 +331,10 @@ fn correlate(
     cols: &mut Vec<f32>,
 ) {
     let (oh, ow) = (h - 2, w - 2);
-    let rows = tile_rows(channels, oh, ow);
-    cols.resize(9 * channels * rows * ow, 0.0);
-    for i0 in (0..oh).step_by(rows) {
-        let r = rows.min(oh - i0);
-        let n = r * ow;
-        let cols = &mut cols[..9 * channels * n];
-        im2col(x, channels, h, w, i0, r, cols);
-        matmul(
-            &mut out[i0 * ow..],
-            oh * ow,
-            weights,
-            Mat::rows(cols, 9 * channels, n),
-            true,
-        );
-    }
+    for_each_im2col_tile(x, channels, h, w, cols, |i0, n, cols| {
+        let cols = Mat::rows(cols, 9 * channels, n);
+        matmul(&mut out[i0 * ow..], oh * ow, weights, cols, true);
+    });
 }
 
 /// The weight gradient of [`correlate`]: `dw[co, 9c] += g[co, P] · im2col(x)ᵀ`, where `g`
@@ -338,24 +348,18 @@ fn correlate_weight_grad(
     dw: &mut [f32],
     cols: &mut Vec<f32>,
 ) {
-    let (oh, ow) = (h - 2, w - 2);
-    let p = oh * ow;
+    let (ow, p) = (w - 2, (h - 2) * (w - 2));
     let co = g.len() / p;
-    let rows = tile_rows(channels, oh, ow);
-    cols.resize(9 * channels * rows * ow, 0.0);
-    for i0 in (0..oh).step_by(rows) {
-        let r = rows.min(oh - i0);
-        let n = r * ow;
-        let cols = &mut cols[..9 * channels * n];
-        im2col(x, channels, h, w, i0, r, cols);
+    for_each_im2col_tile(x, channels, h, w, cols, |i0, n, cols| {
+        let g = Mat::strided(&g[i0 * ow..], co, n, p);
         matmul(
             dw,
             9 * channels,
-            Mat::strided(&g[i0 * ow..], co, n, p),
+            g,
             Mat::rows(cols, 9 * channels, n).t(),
             true,
         );
-    }
+    });
 }
 
 /// The adjoint form of a valid correlation, accumulated into `out` `[co, h + 2, w + 2]`:

@@ -100,6 +100,25 @@ fn layer_times<const D: usize, const E: usize>(
     (forward, (both - forward).max(0.0))
 }
 
+/// [`layer_times`] of one image layer: the forward on a copy without autodiff, each timed
+/// backward on freshly made parameters, as after an optimizer step.
+fn image_layer_times<M: burn::module::Module>(
+    iterations: usize,
+    device: &Device,
+    x: &Tensor<4>,
+    make: impl Fn() -> M,
+    run: impl Fn(&M, Tensor<4>) -> Tensor<4>,
+) -> (f64, f64) {
+    let infer = make().valid();
+    layer_times(
+        iterations,
+        device,
+        x,
+        |x| run(&infer, x),
+        |x| run(&make(), x),
+    )
+}
+
 /// Profiles one training step of the configured model on `device` (an autodiff device).
 pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
     let (n, it, k, s) = (c.batch * c.steps, c.iterations, c.points, c.image_size);
@@ -120,23 +139,19 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
     let enc = [(3, 16, s), (16, 32, s - 2), (32, k, s - 4)];
     for (i, &(ci, co, side)) in enc.iter().enumerate() {
         let config = Conv2dConfig::new([ci, co], [3, 3]);
-        let conv = config.init(device);
-        let conv_v = conv.valid();
         let x = filler([n, ci, side, side], device);
-        let run = |conv: &Conv2d, x: Tensor<4>| {
-            if fast {
-                fast_conv(conv, x)
-            } else {
-                leaky_relu(conv.forward(x), LEAKY_SLOPE)
-            }
-        };
-        // Fresh parameters for every timed backward, as after each optimizer step.
-        let t = layer_times(
+        let t = image_layer_times(
             it,
             device,
             &x,
-            |x| run(&conv_v, x),
-            |x| run(&config.init(device), x),
+            || config.init(device),
+            |conv: &Conv2d, x| {
+                if fast {
+                    fast_conv(conv, x)
+                } else {
+                    leaky_relu(conv.forward(x), LEAKY_SLOPE)
+                }
+            },
         );
         push(
             format!("encoder conv{} {ci}→{co} @{side}² ({path})", i + 1),
@@ -175,23 +190,19 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
     let dec = [(k, 32, f), (32, 16, f + 2), (16, 3, f + 4)];
     for (i, &(ci, co, side)) in dec.iter().enumerate() {
         let config = ConvTranspose2dConfig::new([ci, co], [3, 3]);
-        let conv = config.init(device);
-        let conv_v = conv.valid();
         let x = filler([n, ci, side, side], device);
-        let run = |conv: &ConvTranspose2d, x: Tensor<4>| {
-            if fast {
-                fast_deconv(conv, x)
-            } else {
-                leaky_relu(conv.forward(x), LEAKY_SLOPE)
-            }
-        };
-        // Fresh parameters for every timed backward, as after each optimizer step.
-        let t = layer_times(
+        let t = image_layer_times(
             it,
             device,
             &x,
-            |x| run(&conv_v, x),
-            |x| run(&config.init(device), x),
+            || config.init(device),
+            |conv: &ConvTranspose2d, x| {
+                if fast {
+                    fast_deconv(conv, x)
+                } else {
+                    leaky_relu(conv.forward(x), LEAKY_SLOPE)
+                }
+            },
         );
         push(
             format!("decoder deconv{} {ci}→{co} @{side}² ({path})", i + 1),
