@@ -160,6 +160,7 @@ pub fn evaluate(
                         frames: options.gif_dir.is_some(),
                         hidden: i == 0 && options.pca_dir.is_some(),
                         alpha: options.alpha,
+                        ..RolloutOptions::default()
                     };
                     let (p, seed) = (&placements[i], seeds[i]);
                     let mut trial = guarded(i, seed, p, || {

@@ -10,7 +10,9 @@
 //! gripper follows the predicted gripper command through a hysteresis: it closes when the
 //! normalised command falls below 0.3 and opens when it rises above 0.7 (eipl's
 //! thresholds). An episode ends at success, at the task's time limit, at a physics blow-up
-//! or when the model produces a non-finite value.
+//! or when the model produces a non-finite value. An episode that reaches the time limit is
+//! classified by the task's [`EpisodeMonitor`] (missed grasp, handle miss, slip/drop,
+//! joint-limit hit, timeout).
 
 use crate::Error;
 use crate::metrics::{attention_rate, jerk_sum};
@@ -19,7 +21,7 @@ use crate::scene::CameraKind;
 use dpl_model::{Policy, RawObservation};
 use dpl_robots::panda;
 use dpl_sim::render::Renderer;
-use dpl_tasks::{Placement, Task};
+use dpl_tasks::{EpisodeMonitor, FailureKind, Placement, PropVariation, Task};
 use image::RgbImage;
 use serde::Serialize;
 
@@ -37,6 +39,8 @@ pub struct RolloutOptions {
     pub hidden: bool,
     /// Input mixing α (1 = fully observed).
     pub alpha: f64,
+    /// Physical variation of the props.
+    pub variation: PropVariation,
 }
 
 impl Trial {
@@ -45,7 +49,7 @@ impl Trial {
         index: usize,
         seed: u64,
         placement: &Placement,
-        failure: Failure,
+        failure: FailureKind,
         message: String,
     ) -> Self {
         Self {
@@ -69,7 +73,7 @@ impl Trial {
 }
 
 /// Runs one episode so that a fault ends only that episode: an error becomes a
-/// [`Failure::Error`] trial and a panic a [`Failure::Panic`] trial, each with its message.
+/// [`FailureKind::Error`] trial and a panic a [`FailureKind::Panic`] trial, each with its message.
 pub fn guarded(
     index: usize,
     seed: u64,
@@ -78,16 +82,24 @@ pub fn guarded(
 ) -> Trial {
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(episode)) {
         Ok(Ok(trial)) => trial,
-        Ok(Err(e)) => Trial::faulted(index, seed, placement, Failure::Error, e.to_string()),
-        Err(panic) => {
-            let message = panic
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_string()))
-                .unwrap_or_else(|| "panic without a message".into());
-            Trial::faulted(index, seed, placement, Failure::Panic, message)
-        }
+        Ok(Err(e)) => Trial::faulted(index, seed, placement, FailureKind::Error, e.to_string()),
+        Err(panic) => Trial::faulted(
+            index,
+            seed,
+            placement,
+            FailureKind::Panic,
+            panic_message(panic.as_ref()),
+        ),
     }
+}
+
+/// The message of a caught panic.
+pub fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_string()))
+        .unwrap_or_else(|| "panic without a message".into())
 }
 
 impl Default for RolloutOptions {
@@ -96,36 +108,7 @@ impl Default for RolloutOptions {
             frames: false,
             hidden: false,
             alpha: 1.0,
-        }
-    }
-}
-
-/// Why an episode failed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Failure {
-    /// The time limit passed without success.
-    Timeout,
-    /// Non-finite or runaway physics.
-    BlowUp,
-    /// The model produced NaN or infinity.
-    NanOutput,
-    /// The episode stopped on an error (e.g. a command the robot refused); the message is
-    /// in [`Trial::error`].
-    Error,
-    /// The episode panicked; the message is in [`Trial::error`].
-    Panic,
-}
-
-impl Failure {
-    /// Name used in reports.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Timeout => "timeout",
-            Self::BlowUp => "blow-up",
-            Self::NanOutput => "nan-output",
-            Self::Error => "error",
-            Self::Panic => "panic",
+            variation: PropVariation::default(),
         }
     }
 }
@@ -146,8 +129,8 @@ pub struct Trial {
     /// Simulated seconds.
     pub duration: f64,
     /// Why it failed.
-    pub failure: Option<Failure>,
-    /// The error or panic message of a [`Failure::Error`] / [`Failure::Panic`] episode.
+    pub failure: Option<FailureKind>,
+    /// The error or panic message of a [`FailureKind::Error`] / [`FailureKind::Panic`] episode.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
     /// Jerk sum of the TCP at 50 Hz (m²/s⁶).
@@ -181,6 +164,9 @@ pub fn rollout(
     options: RolloutOptions,
 ) -> Result<Trial, Error> {
     let mut scene = task.build(placement, seed)?;
+    options.variation.apply(&mut scene)?;
+    let mut monitor = EpisodeMonitor::default();
+    monitor.observe(task, &scene);
     policy.reset();
     policy.set_mixing(options.alpha)?;
     let size = policy.image_size() as u32;
@@ -230,7 +216,7 @@ pub fn rollout(
                 break;
             }
             if scene.world.time() >= task.time_limit() - 1e-9 {
-                failure = Some(Failure::Timeout);
+                failure = Some(monitor.classify(task));
                 break;
             }
             let (m, c, t) = match scene.panda.sensors() {
@@ -252,7 +238,7 @@ pub fn rollout(
             }) {
                 Ok(o) => o,
                 Err(dpl_model::policy::PolicyError::NonFiniteOutput(_)) => {
-                    failure = Some(Failure::NanOutput);
+                    failure = Some(FailureKind::NanOutput);
                     break;
                 }
                 Err(e) => return Err(e.into()),
@@ -308,10 +294,11 @@ pub fn rollout(
         let tick = scene.world.step_with(&mut scene.panda);
         if tick.sensor {
             push_tcp(&scene, &mut tcp);
+            monitor.observe(task, &scene);
             if scene.world.find_blow_up(50.0).is_some()
                 || tcp.last().is_some_and(|p| p.iter().any(|v| !v.is_finite()))
             {
-                failure = Some(Failure::BlowUp);
+                failure = Some(FailureKind::BlowUp);
                 break;
             }
         }
@@ -345,6 +332,7 @@ mod fault_tests {
         Placement {
             dx: 0.01,
             dy: -0.02,
+            yaw: 0.0,
             split: Split::Evaluation,
         }
     }
@@ -353,11 +341,11 @@ mod fault_tests {
     fn an_error_or_a_panic_fails_only_that_episode() {
         let p = placement();
         let ok = guarded(0, 1, &p, || {
-            Ok(Trial::faulted(0, 1, &p, Failure::Timeout, "x".into()))
+            Ok(Trial::faulted(0, 1, &p, FailureKind::Timeout, "x".into()))
         });
-        assert_eq!(ok.failure, Some(Failure::Timeout));
+        assert_eq!(ok.failure, Some(FailureKind::Timeout));
         let err = guarded(3, 7, &p, || Err(crate::Error::Run("servo refused".into())));
-        assert_eq!(err.failure, Some(Failure::Error));
+        assert_eq!(err.failure, Some(FailureKind::Error));
         assert_eq!((err.index, err.seed, err.offset), (3, 7, [0.01, -0.02]));
         assert!(
             err.error
@@ -368,7 +356,7 @@ mod fault_tests {
         let panicked = guarded(4, 8, &p, || -> Result<Trial, crate::Error> {
             panic!("index out of bounds in episode {}", 4)
         });
-        assert_eq!(panicked.failure, Some(Failure::Panic));
+        assert_eq!(panicked.failure, Some(FailureKind::Panic));
         assert!(
             panicked
                 .error

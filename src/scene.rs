@@ -72,6 +72,7 @@ pub fn task_scene(task: &dyn Task, q: &[f64; 7]) -> anyhow::Result<TaskScene> {
     let centre = Placement {
         dx: 0.0,
         dy: 0.0,
+        yaw: 0.0,
         split: Split::Train,
     };
     let mut scene = task.build(&centre, 0)?;

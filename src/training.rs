@@ -168,14 +168,29 @@ pub fn resolve_config(defaults: RunConfig, sources: &ConfigSources) -> Result<Ru
         let overlay = parse_set(item).map_err(|m| config_error(flags, m))?;
         merge(&mut value, &overlay, "").map_err(|m| config_error(flags, m))?;
     }
-    let config: RunConfig = value
-        .try_into()
-        .map_err(|e: toml::de::Error| config_error(flags, e.to_string()))?;
-    dpl_model::model::validate(&config.model).map_err(|e| config_error(flags, e.to_string()))?;
-    config
-        .train
-        .validate()
-        .map_err(|e| config_error(flags, e.to_string()))?;
+    // A bad value is reported against the source that set it: the command line when a
+    // flag names the key, else the file.
+    let source_of = |key: &str| -> &Path {
+        let flagged = overlays
+            .iter()
+            .any(|o| o.split('=').next().is_some_and(|k| k.trim() == key));
+        match &sources.file {
+            Some(file) if !flagged => file,
+            _ => flags,
+        }
+    };
+    let config: RunConfig = value.try_into().map_err(|e: toml::de::Error| {
+        config_error(sources.file.as_deref().unwrap_or(flags), e.to_string())
+    })?;
+    dpl_model::model::validate(&config.model)
+        .map_err(|e| config_error(source_of(&format!("model.{}", e.key)), e.to_string()))?;
+    config.train.validate().map_err(|e| {
+        let key = match &e {
+            dpl_model::train::TrainError::Setting { key, .. } => format!("train.{key}"),
+            _ => String::new(),
+        };
+        config_error(source_of(&key), e.to_string())
+    })?;
     Ok(config)
 }
 

@@ -91,6 +91,24 @@ impl JointHandle {
         }
     }
 
+    /// The joint's dry friction (N or N·m; the URDF `<dynamics friction>` once applied).
+    pub fn friction(&self, physics: &PhysicsWorld) -> f64 {
+        physics
+            .multibody_joints
+            .get(self.handle)
+            .and_then(|(mb, id)| Some(mb.frictions()[mb.link(id)?.assembly_id()] as f64))
+            .unwrap_or(f64::NAN)
+    }
+
+    /// Sets the joint's dry friction (N or N·m, >= 0).
+    pub fn set_friction(&self, physics: &mut PhysicsWorld, friction: f64) {
+        if let Some((mb, id)) = physics.multibody_joints.get_mut(self.handle)
+            && let Some(dof) = mb.link(id).map(|l| l.assembly_id())
+        {
+            mb.frictions_mut()[dof] = friction as Real;
+        }
+    }
+
     /// Position and velocity of the joint.
     pub fn state(&self, physics: &PhysicsWorld) -> (f64, f64) {
         match physics.multibody_joints.get(self.handle) {
@@ -130,6 +148,36 @@ impl RobotHandle {
     /// Positions of all movable joints.
     pub fn positions(&self, physics: &PhysicsWorld) -> Vec<f64> {
         self.joints.iter().map(|j| j.state(physics).0).collect()
+    }
+
+    /// Multiplies the mass and rotational inertia of every link body by `factor` (> 0),
+    /// keeping each centre of mass: the URDF inertials scaled, e.g. for domain
+    /// randomisation. Call it before the first step.
+    pub fn scale_mass(&self, physics: &mut PhysicsWorld, factor: f64) {
+        let PhysicsWorld {
+            bodies, colliders, ..
+        } = physics;
+        for body in self.links.iter().filter_map(|l| l.body) {
+            if let Some(b) = bodies.get_mut(body) {
+                // The mass properties are only computed at the first step: compute them now.
+                b.recompute_mass_properties_from_colliders(colliders);
+                let mut props = b.mass_properties().local_mprops;
+                props.inv_mass /= factor as Real;
+                props.inv_principal_inertia /= factor as Real;
+                b.set_additional_mass_properties(props, true);
+                b.recompute_mass_properties_from_colliders(colliders);
+            }
+        }
+    }
+
+    /// Multiplies the Coulomb friction coefficient of every collider of the robot by
+    /// `factor` (>= 0).
+    pub fn scale_contact_friction(&self, physics: &mut PhysicsWorld, factor: f64) {
+        for (handle, _) in self.links.iter().flat_map(|l| &l.colliders) {
+            if let Some(c) = physics.colliders.get_mut(*handle) {
+                c.set_friction(c.friction() * factor as Real);
+            }
+        }
     }
 
     /// Sets joint positions (joint index into [`Self::joints`], value) and zeroes the

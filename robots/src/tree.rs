@@ -212,6 +212,44 @@ fn check_value(
     }
 }
 
+/// Every collision and visual shape of `link` has finite, non-negative dimensions and a
+/// finite origin.
+fn geometry(link: &urdf_rs::Link) -> Result<(), TreeProblem> {
+    let n = &link.name;
+    let shapes = link
+        .collision
+        .iter()
+        .map(|c| (&c.geometry, &c.origin))
+        .chain(link.visual.iter().map(|v| (&v.geometry, &v.origin)));
+    for (g, origin) in shapes {
+        for v in origin.xyz.0.iter().chain(&origin.rpy.0) {
+            check_value("link", n, "shape origin", *v, true, "a finite number")?;
+        }
+        let size = "a finite size >= 0 m";
+        match g {
+            urdf_rs::Geometry::Box { size: s } => {
+                for v in s.0 {
+                    check_value("link", n, "box size", v, v >= 0.0, size)?;
+                }
+            }
+            urdf_rs::Geometry::Cylinder { radius, length }
+            | urdf_rs::Geometry::Capsule { radius, length } => {
+                check_value("link", n, "radius", *radius, *radius >= 0.0, size)?;
+                check_value("link", n, "length", *length, *length >= 0.0, size)?;
+            }
+            urdf_rs::Geometry::Sphere { radius } => {
+                check_value("link", n, "radius", *radius, *radius >= 0.0, size)?;
+            }
+            urdf_rs::Geometry::Mesh { scale, .. } => {
+                for v in scale.iter().flat_map(|s| s.0) {
+                    check_value("link", n, "mesh scale", v, true, "a finite number")?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 fn inertial(link: &urdf_rs::Link) -> Result<Option<LinkInertial>, TreeProblem> {
     let i = &link.inertial;
     let m = i.mass.value;
@@ -251,6 +289,7 @@ impl KinematicTree {
             if index.insert(l.name.as_str(), i).is_some() {
                 return Err(TreeProblem::Duplicate("link", l.name.clone()));
             }
+            geometry(l)?;
             links.push(TreeLink {
                 name: l.name.clone(),
                 parent_joint: None,

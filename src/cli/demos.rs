@@ -177,7 +177,7 @@ fn check(task: &dyn Task, trials: usize, seed: u64) -> anyhow::Result<CheckRepor
             dy: p.dy,
             success: o.success,
             progress: o.progress,
-            failure: o.failure,
+            failure: o.failure.map(|f| f.to_string()),
         });
         pb.inc(1);
     }

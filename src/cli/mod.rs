@@ -5,6 +5,7 @@ mod demos;
 mod eval;
 mod render;
 mod robot;
+mod stress;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -37,6 +38,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// The whole pipeline for tasks × models: demos → train → eval → report.md.
     Reproduce(eval::ReproduceArgs),
+    /// Randomised-placement stress runs (`stress replay` replays one episode).
+    Stress(stress::StressArgs),
     /// Benchmarks (speed figures; tests never time anything).
     Bench {
         #[command(subcommand)]
@@ -54,6 +57,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Predict(args) => train::run_predict(args),
         Command::Eval(args) => eval::run_eval(args),
         Command::Reproduce(args) => eval::run_reproduce(args),
+        Command::Stress(args) => stress::run(args),
         Command::Bench { command } => bench::run(command),
     }
 }

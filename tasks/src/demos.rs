@@ -77,7 +77,7 @@ pub fn generate(
                 task: task.name(),
                 index: i,
                 attempts: RETRIES + 1,
-                reason: outcome.failure.unwrap_or_default(),
+                reason: outcome.failure.map(|f| f.to_string()).unwrap_or_default(),
                 progress: outcome.progress,
             });
         }

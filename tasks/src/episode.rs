@@ -2,7 +2,9 @@
 //! rate: the task-camera image, the Panda's three joint modalities, the TCP pose and the
 //! prop state, all sampled at the same instants.
 
-use crate::{Placement, Task, TaskError, TaskScene, Trajectory};
+use crate::{
+    EpisodeMonitor, FailureKind, Placement, PropVariation, Task, TaskError, TaskScene, Trajectory,
+};
 use dpl_robots::panda;
 use dpl_sim::render::Renderer;
 use rand::SeedableRng;
@@ -89,8 +91,10 @@ pub struct Outcome {
     pub progress: f64,
     /// Simulated duration (s).
     pub duration: f64,
-    /// Why it failed, when it did (`blow-up`, `not achieved`).
-    pub failure: Option<String>,
+    /// Why it failed, when it did.
+    pub failure: Option<FailureKind>,
+    /// What the episode's monitor saw (engagement, joint limits, peak progress).
+    pub monitor: EpisodeMonitor,
 }
 
 /// Options of [`run_demo`].
@@ -102,6 +106,8 @@ pub struct DemoOptions<'a> {
     pub image_size: u32,
     /// Simulated time after the script ends before success is judged (s).
     pub settle: f64,
+    /// Physical variation applied to the props after the scene is built.
+    pub variation: PropVariation,
 }
 
 impl Default for DemoOptions<'_> {
@@ -110,6 +116,7 @@ impl Default for DemoOptions<'_> {
             renderer: None,
             image_size: 64,
             settle: 0.3,
+            variation: PropVariation::default(),
         }
     }
 }
@@ -123,6 +130,7 @@ pub fn run_demo(
     mut options: DemoOptions<'_>,
 ) -> Result<(Outcome, Recording, TaskScene), TaskError> {
     let mut scene = task.build(placement, seed)?;
+    options.variation.apply(&mut scene)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let script = task.script(&scene, &mut rng)?;
     let model_tree = scene.panda.tree().clone();
@@ -150,6 +158,7 @@ pub fn run_demo(
         ..Recording::default()
     };
     let mut failure = None;
+    let mut monitor = EpisodeMonitor::default();
     let record = |scene: &TaskScene,
                   rec: &mut Recording,
                   renderer: &mut Option<&mut Renderer>|
@@ -185,6 +194,7 @@ pub fn run_demo(
         Ok(())
     };
     record(&scene, &mut rec, &mut options.renderer)?;
+    monitor.observe(task, &scene);
     while scene.world.time() < end - 1e-9 {
         let (q, w) = traj.at(scene.world.time());
         scene
@@ -199,21 +209,23 @@ pub fn run_demo(
         let tick = scene.world.step_with(&mut scene.panda);
         if tick.sensor {
             if scene.world.find_blow_up(50.0).is_some() {
-                failure = Some("blow-up".to_string());
+                failure = Some(FailureKind::BlowUp);
                 break;
             }
             record(&scene, &mut rec, &mut options.renderer)?;
+            monitor.observe(task, &scene);
         }
     }
     let success = failure.is_none() && task.success(&scene);
     if !success && failure.is_none() {
-        failure = Some("not achieved".to_string());
+        failure = Some(monitor.classify(task));
     }
     let outcome = Outcome {
         success,
         progress: task.progress(&scene),
         duration: scene.world.time(),
         failure,
+        monitor,
     };
     Ok((outcome, rec, scene))
 }

@@ -53,6 +53,9 @@ pub enum TaskError {
     /// A dataset error.
     #[error(transparent)]
     Dataset(#[from] crate::dataset::DatasetError),
+    /// A stress range or prop variation that cannot be drawn or applied.
+    #[error("bad variation: {0}")]
+    BadVariation(String),
     /// A placement error.
     #[error(transparent)]
     Placement(#[from] crate::PlacementError),

@@ -12,6 +12,7 @@ pub mod npy;
 pub mod placement;
 pub mod script;
 mod task;
+pub mod variation;
 
 pub mod door;
 pub mod drawer;
@@ -21,4 +22,8 @@ pub use episode::{DemoOptions, Outcome, Recording, run_demo};
 pub use error::TaskError;
 pub use placement::{Placement, PlacementError, PlacementSet, Split};
 pub use script::{Script, Segment, Trajectory, min_jerk};
-pub use task::{Props, TABLE_MATERIAL, Task, TaskScene, embedded_model, task, tasks, yawed};
+pub use task::{
+    ENGAGE_DISTANCE, Props, TABLE_MATERIAL, Task, TaskScene, embedded_model, holds, task, tasks,
+    yawed,
+};
+pub use variation::{EpisodeMonitor, EpisodeSpec, FailureKind, PropVariation, StressRanges};

@@ -25,8 +25,28 @@ pub struct Placement {
     pub dx: f64,
     /// Offset along y (m).
     pub dy: f64,
+    /// Yaw of the props away from their nominal orientation (rad, about world z; 0 in the
+    /// paper's placements, drawn by stress runs).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub yaw: f64,
     /// The split.
     pub split: Split,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+impl Placement {
+    /// The centre of the square, nominal yaw (an evaluation placement).
+    pub fn centre() -> Self {
+        Self {
+            dx: 0.0,
+            dy: 0.0,
+            yaw: 0.0,
+            split: Split::Evaluation,
+        }
+    }
 }
 
 /// Errors of placement generation.
@@ -72,6 +92,7 @@ impl PlacementSet {
         let p = |dx, dy| Placement {
             dx,
             dy,
+            yaw: 0.0,
             split: Split::Train,
         };
         [p(-h, -h), p(h, -h), p(h, h), p(-h, h), p(0.0, 0.0)]
@@ -83,6 +104,7 @@ impl PlacementSet {
         let p = |dx, dy| Placement {
             dx,
             dy,
+            yaw: 0.0,
             split: Split::Validation,
         };
         [p(0.0, -h), p(h, 0.0), p(0.0, h), p(-h, 0.0)]
@@ -118,6 +140,7 @@ impl PlacementSet {
                 } else {
                     0.0
                 },
+                yaw: 0.0,
                 split: Split::Evaluation,
             })
             .collect()

@@ -1,6 +1,6 @@
 //! The [`Task`] trait, the scene every task builds on, and the task registry.
 
-use crate::{Placement, PlacementSet, Script, TaskError};
+use crate::{FailureKind, Placement, PlacementSet, Script, TaskError};
 use dpl_robots::panda::{self, Panda, PandaConfig};
 use dpl_robots::{InsertOptions, JointHandle, PackagePath, RobotHandle, UrdfModel, from_pose};
 use dpl_sim::rapier3d::prelude::RigidBodyHandle;
@@ -124,7 +124,7 @@ pub fn articulated_scene(
         center[0] + placement.dx,
         center[1] + placement.dy,
         0.0,
-        std::f64::consts::PI,
+        std::f64::consts::PI + placement.yaw,
     );
     let model = embedded_model(file, xml)?;
     let robot = TaskScene::insert_prop(&mut world, &model, frame, true)?;
@@ -207,6 +207,25 @@ pub trait Task: std::fmt::Debug + Send + Sync {
     fn progress(&self, scene: &TaskScene) -> f64;
     /// Whether the task is achieved in the scene's current state.
     fn success(&self, scene: &TaskScene) -> bool;
+    /// Whether the hand holds the prop now (the object lifted between the fingers, the
+    /// handle in the closed gripper): the basis of the failure taxonomy
+    /// ([`crate::EpisodeMonitor`]).
+    fn engaged(&self, scene: &TaskScene) -> bool;
+    /// The failure of an episode whose hand never engaged the prop.
+    fn miss(&self) -> FailureKind {
+        FailureKind::HandleMiss
+    }
+}
+
+/// Distance from the TCP within which the hand counts as holding a handle or object (m).
+pub const ENGAGE_DISTANCE: f64 = 0.03;
+
+/// Whether the gripper is commanded closed and the TCP is within [`ENGAGE_DISTANCE`] of
+/// `point` (a handle).
+pub fn holds(scene: &TaskScene, point: &nalgebra::Point3<f64>) -> bool {
+    let closed = scene.panda.commanded()[7] < panda::MAX_WIDTH / 2.0;
+    let tcp = scene.panda.tcp_pose().translation.vector;
+    closed && (tcp - point.coords).norm() < ENGAGE_DISTANCE
 }
 
 /// Every task, in the paper's order.

@@ -117,4 +117,10 @@ impl Task for Door {
     fn success(&self, scene: &TaskScene) -> bool {
         self.progress(scene) >= OPEN_SUCCESS
     }
+
+    /// The gripper closed on the handle where the door's swing has taken it.
+    fn engaged(&self, scene: &TaskScene) -> bool {
+        let handle = Door::handle_at(&scene.props.frame, scene.joint_position());
+        crate::task::holds(scene, &handle)
+    }
 }

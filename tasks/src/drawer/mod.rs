@@ -96,4 +96,11 @@ impl Task for Drawer {
     fn success(&self, scene: &TaskScene) -> bool {
         self.progress(scene) >= OPEN_SUCCESS
     }
+
+    /// The gripper closed on the handle where the drawer's travel has taken it.
+    fn engaged(&self, scene: &TaskScene) -> bool {
+        let travel = scene.joint_position();
+        let handle = Vector3::new(HANDLE[0] + travel, HANDLE[1], HANDLE[2]);
+        crate::task::holds(scene, &(scene.props.frame * Point3::from(handle)))
+    }
 }

@@ -1,8 +1,8 @@
 //! Picking: grasp a 5 cm cube from the table by friction and lift it.
 
 use crate::script::{Script, Segment, down_pose, top_grasp};
-use crate::task::{Props, Task, TaskScene, embedded_model, yawed};
-use crate::{Placement, TaskError};
+use crate::task::{ENGAGE_DISTANCE, Props, Task, TaskScene, embedded_model, yawed};
+use crate::{FailureKind, Placement, TaskError};
 use nalgebra::Vector3;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -48,7 +48,7 @@ impl Task for Picking {
             CENTER[0] + placement.dx,
             CENTER[1] + placement.dy,
             EDGE / 2.0,
-            0.0,
+            placement.yaw,
         );
         let model = embedded_model("cube.urdf", CUBE_URDF)?;
         let robot = TaskScene::insert_prop(&mut world, &model, frame, false)?;
@@ -69,7 +69,14 @@ impl Task for Picking {
     fn script(&self, scene: &TaskScene, rng: &mut ChaCha8Rng) -> Result<Script, TaskError> {
         let cube = scene.props.frame.translation.vector;
         let mut jitter = |mm: f64| rng.random_range(-mm..=mm) * 1e-3;
-        let yaw = jitter(50.0); // ±0.05 rad about the cube's faces
+        // Square to the nearest pair of faces (the cube is symmetric by quarter turns), then
+        // ±0.05 rad of human-like error.
+        let faces = {
+            let q = std::f64::consts::FRAC_PI_2;
+            let a = scene.props.frame.rotation.euler_angles().2;
+            a - (a / q).round() * q
+        };
+        let yaw = faces + jitter(50.0);
         let grasp = Vector3::new(
             cube.x + jitter(3.0),
             cube.y + jitter(3.0),
@@ -119,6 +126,18 @@ impl Task for Picking {
         let s = self.prop_state(scene);
         let cube = Vector3::new(s[0], s[1], s[2]);
         let tcp = scene.panda.tcp_pose().translation.vector;
-        self.progress(scene) >= LIFT_SUCCESS && (cube - tcp).norm() < 0.03
+        self.progress(scene) >= LIFT_SUCCESS && (cube - tcp).norm() < ENGAGE_DISTANCE
+    }
+
+    /// Lifted at least 1 cm and within [`ENGAGE_DISTANCE`] of the TCP.
+    fn engaged(&self, scene: &TaskScene) -> bool {
+        let s = self.prop_state(scene);
+        let cube = Vector3::new(s[0], s[1], s[2]);
+        let tcp = scene.panda.tcp_pose().translation.vector;
+        self.progress(scene) >= 0.01 && (cube - tcp).norm() < ENGAGE_DISTANCE
+    }
+
+    fn miss(&self) -> FailureKind {
+        FailureKind::MissedGrasp
     }
 }

@@ -1,0 +1,216 @@
+//! `dpl stress`: a bounded run of the scripted demonstrator over all three tasks (the
+//! acceptance run is 3,000 episodes per task, see the README), exact replay of an episode
+//! from its seed, independence of the thread count, and faults that end only their
+//! episode.
+
+#![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
+
+use dpl_tasks::{FailureKind, StressRanges};
+use dpl_testbed::stress::{StressOptions, StressPolicy, replay, stress};
+
+mod common;
+use common::ok;
+
+fn run(
+    task: &str,
+    episodes: usize,
+    ranges: StressRanges,
+    threads: usize,
+) -> dpl_testbed::stress::StressReport {
+    let tasks = vec![dpl_tasks::task(task).unwrap()];
+    stress(
+        &tasks,
+        StressPolicy::Scripted,
+        &StressOptions {
+            episodes,
+            seed: 11,
+            ranges,
+            threads: Some(threads),
+            stop: None,
+            progress: &|_| {},
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn bounded_scripted_stress_run_from_the_command_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("stress.json");
+    let maps = tmp.path().join("maps");
+    let out = ok(&[
+        "stress",
+        "--task",
+        "all",
+        "--episodes",
+        "20",
+        "--seed",
+        "3",
+        "--json",
+        json.to_str().unwrap(),
+        "--heatmap",
+        maps.to_str().unwrap(),
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["episodes"], 60, "{v}");
+    assert_eq!(v["panics"], 0);
+    assert_eq!(v["nan"], 0);
+    assert_eq!(v["interrupted"], false);
+    let successes = v["successes"].as_u64().unwrap();
+    assert!(successes >= 57, "{successes}/60 succeeded:\n{out}");
+    let rate = v["success_rate"].as_f64().unwrap();
+    assert!((rate - successes as f64 / 60.0).abs() < 1e-12);
+    // Failures: class → seeds, the seeds summing to the failed episodes.
+    let failed: usize = v["failures"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|s| s.as_array().unwrap().len())
+        .sum();
+    assert_eq!(failed as u64, 60 - successes);
+    for task in ["picking", "drawer", "door"] {
+        assert_eq!(v["tasks"][task]["episodes"], 20, "{task}");
+        let png = image::open(maps.join(format!("stress_{task}.png"))).unwrap();
+        assert!(png.width() > 200 && png.height() > 200);
+    }
+    assert!(out.contains("picking:") && out.contains("door:"), "{out}");
+    // The report is not replaced without --force.
+    let again = common::dpl(&[
+        "stress",
+        "--task",
+        "door",
+        "--episodes",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(!again.status.success());
+    assert_eq!(
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&json).unwrap())
+            .unwrap(),
+        v
+    );
+}
+
+#[test]
+fn an_episode_replays_exactly_and_the_thread_count_does_not_matter() {
+    let ranges = StressRanges::default();
+    let one = run("drawer", 4, ranges, 1);
+    let two = run("drawer", 4, ranges, 2);
+    let key = |r: &dpl_testbed::stress::StressReport| {
+        r.tasks[0]
+            .results
+            .iter()
+            .map(|e| {
+                (
+                    e.spec.seed,
+                    e.success,
+                    e.progress.to_bits(),
+                    e.duration.to_bits(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(key(&one), key(&two));
+    let first = &one.tasks[0].results[2];
+    let task = dpl_tasks::task("drawer").unwrap();
+    let (again, frames) = replay(
+        task.as_ref(),
+        StressPolicy::Scripted,
+        &ranges,
+        first.spec.seed,
+    )
+    .unwrap();
+    assert_eq!(again.spec, first.spec);
+    assert_eq!(again.success, first.success);
+    assert_eq!(again.progress.to_bits(), first.progress.to_bits());
+    assert!(!frames.is_empty());
+}
+
+#[test]
+fn unreachable_placements_fail_their_episodes_and_the_run_goes_on() {
+    // Props up to 1.2 m off the square's centre: most are out of the arm's reach.
+    let ranges = StressRanges {
+        range_scale: 30.0,
+        ..StressRanges::default()
+    };
+    let report = run("picking", 6, ranges, 2);
+    let t = &report.tasks[0];
+    assert_eq!(t.episodes, 6);
+    assert_eq!(t.panics, 0);
+    let ik = t
+        .failures
+        .get(FailureKind::IkFailure.name())
+        .map_or(0, Vec::len);
+    assert!(ik >= 1, "{:?}", t.failures);
+    let failed = t
+        .results
+        .iter()
+        .find(|r| r.failure == Some(FailureKind::IkFailure));
+    assert!(
+        failed
+            .and_then(|r| r.error.as_deref())
+            .is_some_and(|e| e.contains("unreachable")),
+        "{failed:?}"
+    );
+}
+
+#[test]
+fn replay_from_the_command_line_writes_a_gif() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gif = tmp.path().join("ep.gif");
+    let out = ok(&[
+        "stress",
+        "replay",
+        "--task",
+        "picking",
+        "--seed",
+        "42",
+        "--gif",
+        gif.to_str().unwrap(),
+    ]);
+    assert!(out.contains("seed 42"), "{out}");
+    assert!(std::fs::metadata(&gif).unwrap().len() > 1000);
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_cleanly_and_writes_the_partial_report() {
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("partial.json");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_dpl"))
+        .args([
+            "stress",
+            "--task",
+            "picking",
+            "--episodes",
+            "100000",
+            "--json",
+            json.to_str().unwrap(),
+        ])
+        .env("NODEVICE_SELECT", "1")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["interrupted"], true);
+    let n = v["episodes"].as_u64().unwrap();
+    assert!(n < 100000, "{n}");
+    assert_eq!(v["tasks"]["picking"]["requested"], 100000);
+}
