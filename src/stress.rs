@@ -232,7 +232,7 @@ pub fn run_episode(
                     variation: spec.variation,
                     ..DemoOptions::default()
                 };
-                run_demo(task, &spec.placement, spec.seed, options)
+                run_demo(task, &spec.placement, spec.seed, options).map_err(Box::new)
             }));
             match run {
                 Ok(Ok((o, rec, _))) => {
@@ -250,7 +250,7 @@ pub fn run_episode(
                     )
                 }
                 Ok(Err(e)) => {
-                    let kind = match e {
+                    let kind = match *e {
                         TaskError::Unreachable { .. } => FailureKind::IkFailure,
                         _ => FailureKind::Error,
                     };
@@ -379,6 +379,7 @@ pub fn stress(
                 options
                     .ranges
                     .episode(task.as_ref(), episode_seed(options.seed, task_index, i))
+                    .map_err(Error::from)
             })
             .collect::<Result<_, _>>()?;
         let task_started = std::time::Instant::now();

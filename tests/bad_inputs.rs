@@ -141,11 +141,10 @@ fn every_bad_input_fails_clearly_and_overwrites_nothing() {
         std::fs::write(&p, b).unwrap();
     });
     let ckpt = std::fs::read(run.join("model.ckpt")).unwrap();
-    let truncated_ckpt = write("c_truncated/model.ckpt", &ckpt[..ckpt.len() / 2]);
-    let garbage_ckpt = write("c_garbage/model.ckpt", b"definitely not a checkpoint");
+    write("c_truncated/model.ckpt", &ckpt[..ckpt.len() / 2]);
+    write("c_garbage/model.ckpt", b"definitely not a checkpoint");
     std::fs::create_dir_all(root.join("c_empty")).unwrap();
     let empty_run = s(&root.join("c_empty"));
-    let _ = (&truncated_ckpt, &garbage_ckpt);
 
     let toml = |name: &str, text: &str| write(&format!("cfg/{name}.toml"), text.as_bytes());
     let cfg_syntax = toml("syntax", "[train\nepochs = 3\n");
@@ -172,8 +171,7 @@ fn every_bad_input_fails_clearly_and_overwrites_nothing() {
         "parent",
         urdf(
             &ok_link,
-            r#"<joint name="j" type="fixed"><parent link="nowhere"/><child link="b"/></joint>"#
-                .into(),
+            r#"<joint name="j" type="fixed"><parent link="nowhere"/><child link="b"/></joint>"#,
         ),
     );
     let urdf_dup = u(
