@@ -6,7 +6,11 @@ use crate::fastconv::{Kernels, conv3x3, fast_path_applies};
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
 use burn::prelude::*;
-use burn::tensor::activation::{leaky_relu, softmax};
+use burn::tensor::activation::leaky_relu;
+
+/// Floor of the spatial softmax's exponent: `exp(−70) ≈ 4e-31` keeps every probability a
+/// normal float (f32 subnormals start below 1.2e-38) for up to 1e7 pixels.
+const LOGIT_FLOOR: f64 = 70.0;
 
 /// Negative slope of every LeakyReLU (eipl's 0.3).
 pub const LEAKY_SLOPE: f64 = 0.3;
@@ -51,7 +55,13 @@ impl SpatialSoftmax {
         let device = features.device();
         // [b, k, h*w]
         let flat = features.reshape([b, k, h * w]).div_scalar(self.temperature);
-        let p = softmax(flat, 2).reshape([b, k, h, w]);
+        // softmax over the pixels, with the exponent floored at −LOGIT_FLOOR: at this
+        // temperature most pixels would otherwise land in exp's subnormal range, and
+        // subnormal floats run ~100× slower through every later product (measured: single
+        // training steps 8× slower). Pixels below the floor weigh < 1e-30 either way.
+        let z = flat.clone() - flat.max_dim(2).detach();
+        let e = z.clamp_min(-LOGIT_FLOOR).exp(); // [b, k, h*w]
+        let p = (e.clone() / e.sum_dim(2)).reshape([b, k, h, w]);
         // Marginals: [b, k, w] over columns, [b, k, h] over rows.
         let px = p.clone().sum_dim(2).reshape([b, k, w]);
         let py = p.sum_dim(3).reshape([b, k, h]);

@@ -219,6 +219,7 @@ fn bench_train(
                 model.set_kernels(k);
                 let mut optim = AdamConfig::new().init();
                 let mut elapsed = std::time::Duration::ZERO;
+                let mut steps_s = Vec::with_capacity(iterations);
                 // Two warm-up steps (allocator and thread pool), then the timed ones.
                 for i in 0..iterations + 2 {
                     let start = Instant::now();
@@ -227,6 +228,7 @@ fn bench_train(
                     model = optim.step(1e-3, model, grads);
                     if i >= 2 {
                         elapsed += start.elapsed();
+                        steps_s.push(start.elapsed().as_secs_f64());
                     }
                 }
                 let fps = (batch * steps * iterations) as f64 / elapsed.as_secs_f64();
@@ -237,7 +239,7 @@ fn bench_train(
                 }
                 results.push(serde_json::json!({
                     "backend": backend, "kernels": k.name(), "variant": variant.name(),
-                    "frames_per_second": fps,
+                    "frames_per_second": fps, "step_seconds": steps_s,
                 }));
                 if breakdown {
                     let rows = profile_step(
