@@ -56,7 +56,7 @@ impl Profile {
             Self::Quick => ProfileSettings {
                 demos: 24,
                 image_size: 32,
-                epochs: 8,
+                epochs: 60,
                 batch_size: 2,
                 learning_rate: 3e-3,
                 trials: 12,
