@@ -5,44 +5,13 @@
 
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 mod common;
-use common::{dpl, ok};
+use common::{copy_dir, dpl, files, ok};
 
 fn s(p: &Path) -> String {
     p.to_str().unwrap().to_string()
-}
-
-/// Every file under `dir` with its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(p.clone(), std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).unwrap();
-        }
-    }
 }
 
 /// A URDF with one box link `a`, a child `b` and a joint `j`; `body` replaces parts.
@@ -596,7 +565,7 @@ fn every_bad_input_fails_clearly_and_overwrites_nothing() {
     ];
     assert!(cases.len() >= 30, "{} cases", cases.len());
 
-    let before = snapshot(root);
+    let before = files(root);
     let mut problems = Vec::new();
     for (name, argv, needles) in &cases {
         let argv: Vec<&str> = argv.iter().map(String::as_str).collect();
@@ -614,10 +583,10 @@ fn every_bad_input_fails_clearly_and_overwrites_nothing() {
                 problems.push(format!("{name}: `{}` should mention `{n}`", stderr.trim()));
             }
         }
-        let after = snapshot(root);
+        let after = files(root);
         for (path, bytes) in &before {
             if after.get(path) != Some(bytes) {
-                problems.push(format!("{name}: {} was changed or removed", path.display()));
+                problems.push(format!("{name}: {path} was changed or removed"));
             }
         }
     }

@@ -12,25 +12,10 @@ use dpl_testbed::training::{ConfigSources, TrainOptions, load_run, train};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-const TASK: &str = "picking";
+mod common;
+use common::files;
 
-/// Every file under `dir` (relative path → bytes).
-fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().display().to_string();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
-}
+const TASK: &str = "picking";
 
 /// The pipeline once, in `root`, on a rayon pool of `threads`: the dataset's files, the
 /// checkpoints' bytes and the trials' metrics as JSON (wall-clock fields excluded).
