@@ -26,12 +26,7 @@ pub fn generate_dataset(
             "the number of demonstrations must be > 0".into(),
         ));
     }
-    if dir.exists() && !force {
-        return Err(Error::Run(format!(
-            "{} exists already; remove it or pass --force to replace it",
-            dir.display()
-        )));
-    }
+    crate::refuse_existing(dir, force)?;
     let demos = demos::generate(task, num, seed, renderer, image_size, progress)?;
     let manifest = Manifest {
         task: task.name().to_string(),

@@ -62,6 +62,18 @@ pub enum Error {
     Run(String),
 }
 
+/// Refuses to replace an existing output `path` unless `force` is on: outputs are never
+/// silently overwritten.
+pub fn refuse_existing(path: &std::path::Path, force: bool) -> Result<(), Error> {
+    if path.exists() && !force {
+        return Err(Error::Run(format!(
+            "{} exists already; remove it or pass --force to replace it",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
 impl From<dpl_tasks::TaskError> for Error {
     fn from(e: dpl_tasks::TaskError) -> Self {
         Self::Task(Box::new(e))

@@ -553,12 +553,7 @@ pub fn heatmap(stress: &TaskStress, side: f64, range_scale: f64) -> RgbImage {
 /// Writes `bytes` to `path` unless it exists and `force` is off (outputs are never
 /// silently replaced).
 pub fn write_new(path: &Path, bytes: &[u8], force: bool) -> Result<(), Error> {
-    if path.exists() && !force {
-        return Err(Error::Run(format!(
-            "{} exists already; remove it or pass --force to replace it",
-            path.display()
-        )));
-    }
+    crate::refuse_existing(path, force)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| Error::Io {
             path: dir.to_path_buf(),

@@ -179,21 +179,19 @@ fn replay_from_the_command_line_writes_a_gif() {
 fn ctrl_c_stops_cleanly_and_writes_the_partial_report() {
     let tmp = tempfile::tempdir().unwrap();
     let json = tmp.path().join("partial.json");
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_dpl"))
-        .args([
-            "stress",
-            "--task",
-            "picking",
-            "--episodes",
-            "100000",
-            "--json",
-            json.to_str().unwrap(),
-        ])
-        .env("NODEVICE_SELECT", "1")
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = common::command(&[
+        "stress",
+        "--task",
+        "picking",
+        "--episodes",
+        "100000",
+        "--json",
+        json.to_str().unwrap(),
+    ])
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::piped())
+    .spawn()
+    .unwrap();
     std::thread::sleep(std::time::Duration::from_secs(4));
     let kill = std::process::Command::new("kill")
         .args(["-INT", &child.id().to_string()])

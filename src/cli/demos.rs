@@ -95,12 +95,7 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<()> {
         } else {
             out.clone()
         };
-        if dir.exists() && !args.force {
-            anyhow::bail!(
-                "{} exists already; remove it or pass --force to replace it",
-                dir.display()
-            );
-        }
+        dpl_testbed::refuse_existing(&dir, args.force)?;
         let pb = bar(args.num, task.name());
         let demos = dpl_testbed::datasets::generate_dataset(
             task.as_ref(),

@@ -5,6 +5,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use dpl_model::Checkpoint;
 use dpl_tasks::{FailureKind, StressRanges};
+use dpl_testbed::refuse_existing;
 use dpl_testbed::stress::{
     EpisodeResult, StressOptions, StressPolicy, StressReport, heatmap, replay, stress, write_new,
 };
@@ -219,11 +220,7 @@ fn run_stress(args: RunArgs) -> anyhow::Result<()> {
         );
     }
     for p in &outputs {
-        anyhow::ensure!(
-            args.force || !p.exists(),
-            "{} exists already; remove it or pass --force to replace it",
-            p.display()
-        );
+        refuse_existing(p, args.force)?;
     }
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -300,11 +297,7 @@ fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     let ckpt = args.episode.checkpoint()?;
     let task = dpl_tasks::task(&args.task)?;
     if let Some(path) = &args.gif {
-        anyhow::ensure!(
-            args.force || !path.exists(),
-            "{} exists already; remove it or pass --force to replace it",
-            path.display()
-        );
+        refuse_existing(path, args.force)?;
     }
     let (result, frames) = replay(task.as_ref(), policy(&ckpt), &ranges, args.seed)?;
     print_episode(&result);

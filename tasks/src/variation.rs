@@ -90,6 +90,8 @@ pub struct EpisodeMonitor {
     pub joint_limit_hit: bool,
     /// The largest task progress seen.
     pub peak_progress: f64,
+    /// The arm joints' limits, read from the robot at the first sample.
+    arm_limits: Vec<(f64, f64)>,
 }
 
 impl EpisodeMonitor {
@@ -101,14 +103,24 @@ impl EpisodeMonitor {
         if progress > self.peak_progress || self.peak_progress.is_nan() {
             self.peak_progress = progress;
         }
+        if self.arm_limits.is_empty() {
+            let tree = scene.panda.tree();
+            self.arm_limits = dpl_robots::panda::ARM_JOINTS
+                .iter()
+                .map(|name| {
+                    tree.joints
+                        .iter()
+                        .find(|j| j.name == *name)
+                        .map_or((f64::NEG_INFINITY, f64::INFINITY), |j| {
+                            (j.limits.lower, j.limits.upper)
+                        })
+                })
+                .collect();
+        }
         let q = scene.panda.measured();
-        let tree = scene.panda.tree();
-        for (i, name) in dpl_robots::panda::ARM_JOINTS.iter().enumerate() {
-            if let Some(j) = tree.joints.iter().find(|j| j.name == *name) {
-                let l = j.limits;
-                if q[i] <= l.lower + JOINT_LIMIT_MARGIN || q[i] >= l.upper - JOINT_LIMIT_MARGIN {
-                    self.joint_limit_hit = true;
-                }
+        for (&v, &(lower, upper)) in q.iter().zip(&self.arm_limits) {
+            if v <= lower + JOINT_LIMIT_MARGIN || v >= upper - JOINT_LIMIT_MARGIN {
+                self.joint_limit_hit = true;
             }
         }
     }

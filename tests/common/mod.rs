@@ -44,12 +44,16 @@ pub fn copy_dir(from: &Path, to: &Path) {
 /// Runs `dpl` with `args` (no ROS_PACKAGE_PATH from the environment, Mesa's device-select
 /// layer quiet).
 pub fn dpl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dpl"))
-        .args(args)
+    command(args).output().expect("run dpl")
+}
+
+/// The `dpl` command with `args`, in the tests' environment, not yet started.
+pub fn command(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_dpl"));
+    c.args(args)
         .env_remove("ROS_PACKAGE_PATH")
-        .env("NODEVICE_SELECT", "1")
-        .output()
-        .expect("run dpl")
+        .env("NODEVICE_SELECT", "1");
+    c
 }
 
 /// Runs a command that must succeed; returns stdout.
