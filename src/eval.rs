@@ -6,7 +6,7 @@
 use crate::Error;
 use crate::metrics::{jerk_sum, mean_std, pca3};
 use crate::plot::{LinePlot, Series};
-use crate::rollout::{RolloutOptions, Trial, guarded, rollout};
+use crate::rollout::{CommandReplay, Interpolation, RolloutOptions, Trial, guarded, rollout};
 use dpl_model::{Checkpoint, Policy};
 use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_tasks::{DemoOptions, Task, run_demo};
@@ -28,8 +28,12 @@ pub struct EvalOptions {
     pub gif_dir: Option<PathBuf>,
     /// Write the PCA figure of trial 0's hidden states here.
     pub pca_dir: Option<PathBuf>,
+    /// Write one per-step CSV per trial (measured joints and commands at the model rate) here.
+    pub trace_dir: Option<PathBuf>,
     /// Input mixing α.
     pub alpha: f64,
+    /// How the joint targets are interpolated between model steps.
+    pub interpolation: Interpolation,
     /// Placements spread: 1 = the training square.
     pub range_scale: f64,
 }
@@ -42,7 +46,9 @@ impl Default for EvalOptions {
             threads: None,
             gif_dir: None,
             pca_dir: None,
+            trace_dir: None,
             alpha: 1.0,
+            interpolation: Interpolation::default(),
             range_scale: 1.0,
         }
     }
@@ -75,6 +81,17 @@ pub struct PcaSummary {
     pub explained: Vec<f64>,
 }
 
+/// The scripted demonstrations replayed through the closed-loop controller.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplayReference {
+    /// Successes / replayed demonstrations.
+    pub success_rate: f64,
+    /// TCP jerk sum (m²/s⁶).
+    pub jerk: Stat,
+    /// Failure reasons and their counts.
+    pub failures: BTreeMap<String, usize>,
+}
+
 /// An evaluation's results.
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
@@ -86,6 +103,8 @@ pub struct EvalReport {
     pub epochs: usize,
     /// Seed.
     pub seed: u64,
+    /// How the joint targets were interpolated between model steps.
+    pub interpolation: Interpolation,
     /// Every trial.
     pub trials: Vec<Trial>,
     /// Successes / trials.
@@ -98,6 +117,10 @@ pub struct EvalReport {
     pub tracking_error: Stat,
     /// The scripted demonstrator's jerk at the same placements (m²/s⁶).
     pub demo_jerk: Stat,
+    /// The scripted demonstrations at the same placements replayed through the closed loop
+    /// at the model rate (their commands sampled at 10 Hz, the same interpolation and
+    /// gripper hysteresis): what a perfect imitation would score.
+    pub replay: ReplayReference,
     /// Failure reasons and their counts.
     pub failures: BTreeMap<String, usize>,
     /// Hidden-state PCA of trial 0, per cell.
@@ -140,6 +163,7 @@ pub fn evaluate(
         .num_threads(options.threads.unwrap_or(0))
         .build()
         .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
+    let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
     let started = std::time::Instant::now();
     let device = dpl_model::burn::prelude::Device::default();
     let task_ref: &dyn Task = task.as_ref();
@@ -160,11 +184,12 @@ pub fn evaluate(
                         frames: options.gif_dir.is_some(),
                         hidden: i == 0 && options.pca_dir.is_some(),
                         alpha: options.alpha,
+                        interpolation: options.interpolation,
                         ..RolloutOptions::default()
                     };
                     let (p, seed) = (&placements[i], seeds[i]);
                     let mut trial = guarded(i, seed, p, || {
-                        rollout(task_ref, p, i, seed, policy, renderer, ro)
+                        rollout(task_ref, p, i, seed, policy, Some(renderer), ro)
                     });
                     if let Some(dir) = &options.gif_dir
                         && !trial.frames.is_empty()
@@ -172,6 +197,15 @@ pub fn evaluate(
                         let path = dir.join(format!("trial_{i:02}.gif"));
                         dpl_sim::render::save_gif(&trial.frames, 100, &path)?;
                         trial.frames.clear();
+                    }
+                    if let Some(dir) = &options.trace_dir {
+                        let path = dir.join(format!("trial_{i:02}.csv"));
+                        std::fs::write(&path, trace_csv(&trial, control_dt)).map_err(|source| {
+                            Error::Io {
+                                path: path.clone(),
+                                source,
+                            }
+                        })?;
                     }
                     Ok(trial)
                 },
@@ -181,33 +215,50 @@ pub fn evaluate(
     let wall = started.elapsed().as_secs_f64();
     let mut trials = results.into_iter().collect::<Result<Vec<_>, _>>()?;
     trials.sort_by_key(|t| t.index);
-    // The scripted demonstrator at the same placements: the jerk reference.
-    // Per trial: (jerk, joints at 50 Hz, sample period) of the scripted demonstration.
-    type DemoRef = Option<(f64, Vec<[f32; 8]>, f64)>;
-    let demos: Vec<DemoRef> = pool.install(|| {
+    // The scripted demonstrator at the same placements: the jerk reference, and its
+    // commands replayed at the model rate through the same closed loop.
+    let demos: Vec<Option<DemoReference>> = pool.install(|| {
         (0..options.trials)
             .into_par_iter()
             .map(|i| {
-                let (_, rec, _) =
-                    run_demo(task_ref, &placements[i], seeds[i], DemoOptions::default()).ok()?;
-                let p: Vec<[f64; 3]> = rec
-                    .tcp
-                    .iter()
-                    .map(|t| [t[0] as f64, t[1] as f64, t[2] as f64])
-                    .collect();
-                Some((jerk_sum(&p, rec.dt), rec.joints, rec.dt))
+                demo_reference(
+                    task_ref,
+                    &placements[i],
+                    i,
+                    seeds[i],
+                    control_dt,
+                    options.interpolation,
+                )
             })
             .collect()
     });
-    let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
     for (t, demo) in trials.iter_mut().zip(&demos) {
-        if let Some((_, q, dt)) = demo
+        if let Some(d) = demo
             && !t.joints.is_empty()
         {
-            t.tracking_error = tracking_error(&t.joints, q, control_dt, *dt);
+            t.tracking_error = tracking_error(&t.joints, &d.joints, control_dt, d.dt);
         }
     }
-    let demo_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.0).collect();
+    let demo_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.jerk).collect();
+    let replays: Vec<&Trial> = demos.iter().flatten().map(|d| &d.replay).collect();
+    let mut replay_failures = BTreeMap::new();
+    for t in &replays {
+        if let Some(f) = t.failure {
+            *replay_failures.entry(f.name().to_string()).or_insert(0) += 1;
+        }
+    }
+    let replay = ReplayReference {
+        success_rate: replays.iter().filter(|t| t.success).count() as f64
+            / replays.len().max(1) as f64,
+        jerk: Stat::of(
+            &replays
+                .iter()
+                .map(|t| t.jerk)
+                .filter(|j| j.is_finite())
+                .collect::<Vec<_>>(),
+        ),
+        failures: replay_failures,
+    };
     let mut failures = BTreeMap::new();
     for t in &trials {
         if let Some(f) = t.failure {
@@ -260,16 +311,70 @@ pub fn evaluate(
         model: ckpt.meta.model.variant.name().to_string(),
         epochs: ckpt.meta.epoch,
         seed: options.seed,
+        interpolation: options.interpolation,
         success_rate: successes as f64 / trials.len() as f64,
         jerk: Stat::of(&finite(|t| t.jerk)),
         attention_rate: Stat::of(&finite(|t| t.attention_rate)),
         tracking_error: Stat::of(&finite(|t| t.tracking_error)),
         demo_jerk: Stat::of(&demo_jerk),
+        replay,
         failures,
         pca,
         wall_seconds: wall,
         realtime_factor: if wall > 0.0 { simulated / wall } else { 0.0 },
         trials,
+    })
+}
+
+/// The scripted demonstration at one evaluation placement.
+struct DemoReference {
+    /// TCP jerk sum of the demonstration at the sensor rate (m²/s⁶).
+    jerk: f64,
+    /// Measured joints at the sensor rate.
+    joints: Vec<[f32; 8]>,
+    /// Sensor period (s).
+    dt: f64,
+    /// The demonstration's commands replayed through the closed loop at the model rate.
+    replay: Trial,
+}
+
+/// Runs the scripted demonstration at `placement` and replays its commands, sampled at
+/// the model rate, through the closed loop. `None` when the demonstrator itself fails.
+fn demo_reference(
+    task: &dyn Task,
+    placement: &dpl_tasks::Placement,
+    index: usize,
+    seed: u64,
+    control_dt: f64,
+    interpolation: Interpolation,
+) -> Option<DemoReference> {
+    let (_, rec, _) = run_demo(task, placement, seed, DemoOptions::default()).ok()?;
+    let p: Vec<[f64; 3]> = rec
+        .tcp
+        .iter()
+        .map(|t| [t[0] as f64, t[1] as f64, t[2] as f64])
+        .collect();
+    let factor = ((control_dt / rec.dt).round() as usize).max(1);
+    let replay = guarded(index, seed, placement, || {
+        let mut controller = CommandReplay::new(rec.downsample(factor).commands)?;
+        rollout(
+            task,
+            placement,
+            index,
+            seed,
+            &mut controller,
+            None,
+            RolloutOptions {
+                interpolation,
+                ..RolloutOptions::default()
+            },
+        )
+    });
+    Some(DemoReference {
+        jerk: jerk_sum(&p, rec.dt),
+        joints: rec.joints,
+        dt: rec.dt,
+        replay,
     })
 }
 
@@ -291,6 +396,26 @@ pub fn tracking_error(trial: &[[f32; 7]], demo: &[[f32; 8]], control_dt: f64, de
         })
         .sum();
     sum / trial.len() as f64
+}
+
+/// One trial's per-step trace: time, measured arm joints and the command at every model step.
+pub fn trace_csv(trial: &Trial, control_dt: f64) -> String {
+    let mut s = String::from("step,time");
+    for j in 1..=7 {
+        s.push_str(&format!(",q{j}"));
+    }
+    for j in 1..=7 {
+        s.push_str(&format!(",command{j}"));
+    }
+    s.push_str(",width_command\n");
+    for (k, (q, c)) in trial.joints.iter().zip(&trial.commands).enumerate() {
+        s.push_str(&format!("{k},{:.3}", k as f64 * control_dt));
+        for v in q.iter().chain(c) {
+            s.push_str(&format!(",{v:.6}"));
+        }
+        s.push('\n');
+    }
+    s
 }
 
 /// Per-trial CSV rows.

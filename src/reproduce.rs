@@ -152,6 +152,10 @@ pub struct Cell {
     pub attention: Vec<f64>,
     /// Demonstrator jerk (reference).
     pub demo_jerk: f64,
+    /// Success rate (%) of the demonstrations' commands replayed at the model rate.
+    pub replay_success: f64,
+    /// Jerk of the demonstrations' commands replayed at the model rate.
+    pub replay_jerk: f64,
     /// Epochs trained.
     pub epochs: usize,
 }
@@ -222,6 +226,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                 jerk: vec![],
                 attention: vec![],
                 demo_jerk: f64::NAN,
+                replay_success: f64::NAN,
+                replay_jerk: f64::NAN,
                 epochs: 0,
             };
             for seed in 0..options.seeds {
@@ -351,6 +357,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                 cell.jerk.push(report.jerk.mean);
                 cell.attention.push(report.attention_rate.mean);
                 cell.demo_jerk = report.demo_jerk.mean;
+                cell.replay_success = 100.0 * report.replay.success_rate;
+                cell.replay_jerk = report.replay.jerk.mean;
                 cell.epochs = report.epochs;
             }
             cells.push(cell);
@@ -399,12 +407,21 @@ fn cached_report(v: &serde_json::Value) -> Option<EvalReport> {
         model: v["model"].as_str()?.to_string(),
         epochs: v["epochs"].as_u64()? as usize,
         seed: v["seed"].as_u64()?,
+        interpolation: serde_json::from_value(v["interpolation"].clone()).unwrap_or_default(),
         trials: vec![],
         success_rate: v["success_rate"].as_f64()?,
         jerk: stat("jerk")?,
         attention_rate: stat("attention_rate")?,
         tracking_error: stat("tracking_error")?,
         demo_jerk: stat("demo_jerk")?,
+        replay: crate::eval::ReplayReference {
+            success_rate: v["replay"]["success_rate"].as_f64().unwrap_or(f64::NAN),
+            jerk: crate::eval::Stat {
+                mean: v["replay"]["jerk"]["mean"].as_f64().unwrap_or(f64::NAN),
+                std: v["replay"]["jerk"]["std"].as_f64().unwrap_or(f64::NAN),
+            },
+            failures: Default::default(),
+        },
         failures: Default::default(),
         pca: vec![],
         wall_seconds: v["wall_seconds"].as_f64().unwrap_or(0.0),
@@ -497,16 +514,25 @@ fn render_report(
             }
             let _ = writeln!(r, "{row}");
         }
-        if which == 1 {
-            let mut row = String::from("| scripted demonstrations |");
+        let reference = |r: &mut String, label: &str, value: fn(&Cell) -> f64| {
+            let mut row = format!("| {label} |");
             for t in tasks {
-                let d = cells
-                    .iter()
-                    .find(|c| &c.task == t)
-                    .map_or(f64::NAN, |c| c.demo_jerk);
+                let d = cells.iter().find(|c| &c.task == t).map_or(f64::NAN, value);
                 let _ = write!(row, " {d:.1} | – |");
             }
             let _ = writeln!(r, "{row}");
+        };
+        match which {
+            0 => reference(&mut r, "scripted commands replayed at 10 Hz", |c| {
+                c.replay_success
+            }),
+            1 => {
+                reference(&mut r, "scripted demonstrations (50 Hz)", |c| c.demo_jerk);
+                reference(&mut r, "scripted commands replayed at 10 Hz", |c| {
+                    c.replay_jerk
+                });
+            }
+            _ => {}
         }
         let _ = writeln!(r);
     }

@@ -3,16 +3,23 @@
 //! Physics runs at its fixed step, the sensors at 50 Hz and the model at 10 Hz: at every
 //! control instant the task camera is rendered and the model observes (image, measured
 //! joints, torques, the last command — the same signals the demonstrations recorded), and
-//! its predicted command becomes the joint target, reached by linear interpolation from the
-//! previous target over one control period (a first-order hold, as a real arm's controller
-//! interpolates 10 Hz commands; without it the servo's rate limiter turns every 10 Hz step
-//! into bang-bang acceleration and the jerk is dominated by that artefact). The
-//! gripper follows the predicted gripper command through a hysteresis: it closes when the
+//! its predicted command becomes the joint target, reached by the end of the control period
+//! along an interpolated path, as a real arm's controller interpolates 10 Hz commands
+//! ([`Interpolation`]: cubic Hermite by default, so the target's velocity is continuous
+//! across model steps, or linear, a first-order hold whose velocity jumps at every step;
+//! without either the servo's rate limiter turns every 10 Hz step into bang-bang
+//! acceleration and the jerk is dominated by that artefact). The gripper follows the predicted gripper command through a hysteresis: it closes when the
 //! normalised command falls below 0.3 and opens when it rises above 0.7 (eipl's
 //! thresholds). An episode ends at success, at the task's time limit, at a physics blow-up
 //! or when the model produces a non-finite value. An episode that reaches the time limit is
 //! classified by the task's [`EpisodeMonitor`] (missed grasp, handle miss, slip/drop,
 //! joint-limit hit, timeout).
+//!
+//! What drives the arm is a [`Controller`]: the trained [`Policy`], or a [`CommandReplay`]
+//! of a scripted demonstration's commands sampled at the model rate. The replay runs the
+//! same 10 Hz loop, interpolation and gripper hysteresis as the model, so it measures what
+//! the control path itself costs — the success and jerk a perfect imitation of the
+//! demonstrations would reach (robomimic's "playback with actions").
 
 use crate::Error;
 use crate::metrics::{attention_rate, jerk_sum};
@@ -25,10 +32,157 @@ use dpl_tasks::{EpisodeMonitor, FailureKind, Placement, PropVariation, Task};
 use image::RgbImage;
 use serde::Serialize;
 
+/// Side of the task view in recorded frames when the controller itself does not look.
+const FRAME_VIEW: u32 = 64;
+
 /// Normalised gripper command below which the gripper closes.
 pub const GRIPPER_CLOSE: f32 = 0.3;
 /// Normalised gripper command above which the gripper opens.
 pub const GRIPPER_OPEN: f32 = 0.7;
+
+/// One control step's answer of a [`Controller`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Control {
+    /// The next joint targets (7 arm joints, rad) and gripper width (m), raw units.
+    pub commands: [f32; 8],
+    /// The gripper command normalised to the training range ([0.1, 0.9]: closed … open),
+    /// compared with [`GRIPPER_CLOSE`] / [`GRIPPER_OPEN`].
+    pub gripper: f32,
+    /// Attention points encoded from the image (empty for a controller without attention).
+    pub points_encoded: Vec<[f32; 2]>,
+    /// Attention points predicted for the next step.
+    pub points_predicted: Vec<[f32; 2]>,
+    /// Hidden state per recurrent cell (empty without).
+    pub hidden: Vec<Vec<f32>>,
+}
+
+/// What a [`Controller`] answers: a command, or the fault of a non-finite output.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Step {
+    /// The next command.
+    Command(Control),
+    /// The controller produced a non-finite value (the episode fails as `nan-output`).
+    NonFinite,
+}
+
+/// Drives the arm in a closed-loop episode: observes once per control step and answers
+/// with the next command.
+pub trait Controller {
+    /// Starts a new episode.
+    fn reset(&mut self);
+    /// Side of the task-camera image it observes (0: it does not look).
+    fn image_size(&self) -> usize;
+    /// Gripper widths (m) sent when closed and when open.
+    fn gripper_widths(&self) -> (f64, f64);
+    /// Sets the input mixing α (1 = fully observed).
+    fn set_mixing(&mut self, alpha: f64) -> Result<(), Error>;
+    /// One control step.
+    fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error>;
+}
+
+impl Controller for Policy {
+    fn reset(&mut self) {
+        Policy::reset(self);
+    }
+
+    fn image_size(&self) -> usize {
+        Policy::image_size(self)
+    }
+
+    fn gripper_widths(&self) -> (f64, f64) {
+        let grip = &self.normalization().commands;
+        (grip.min[7], grip.max[7])
+    }
+
+    fn set_mixing(&mut self, alpha: f64) -> Result<(), Error> {
+        Ok(Policy::set_mixing(self, alpha)?)
+    }
+
+    fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error> {
+        let out = match Policy::step(self, observation) {
+            Ok(o) => o,
+            Err(dpl_model::policy::PolicyError::NonFiniteOutput(_)) => return Ok(Step::NonFinite),
+            Err(e) => return Err(e.into()),
+        };
+        let mut commands = [0.0f32; 8];
+        for (c, v) in commands.iter_mut().zip(&out.commands) {
+            *c = *v;
+        }
+        Ok(Step::Command(Control {
+            commands,
+            gripper: out.commands_normalized.get(7).copied().unwrap_or(f32::NAN),
+            points_encoded: out.points_encoded,
+            points_predicted: out.points_predicted,
+            hidden: out.hidden,
+        }))
+    }
+}
+
+/// Replays a recorded command sequence at the model rate: at control step k it answers
+/// with sample k + 1 (the command the model is trained to predict there), holding the last
+/// one after the recording ends. The gripper command is normalised with the recording's
+/// own width range.
+#[derive(Debug, Clone)]
+pub struct CommandReplay {
+    commands: Vec<[f32; 8]>,
+    widths: (f64, f64),
+    next: usize,
+}
+
+impl CommandReplay {
+    /// A replay of `commands`, sampled at the model rate (e.g. a demonstration's
+    /// `Recording::downsample(5).commands`).
+    pub fn new(commands: Vec<[f32; 8]>) -> Result<Self, Error> {
+        if commands.is_empty() {
+            return Err(Error::Run(
+                "a command replay needs at least one command".into(),
+            ));
+        }
+        let (lo, hi) = commands
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), c| {
+                (l.min(c[7]), h.max(c[7]))
+            });
+        Ok(Self {
+            commands,
+            widths: (lo as f64, hi as f64),
+            next: 0,
+        })
+    }
+}
+
+impl Controller for CommandReplay {
+    fn reset(&mut self) {
+        self.next = 0;
+    }
+
+    fn image_size(&self) -> usize {
+        0
+    }
+
+    fn gripper_widths(&self) -> (f64, f64) {
+        self.widths
+    }
+
+    fn set_mixing(&mut self, _alpha: f64) -> Result<(), Error> {
+        Ok(())
+    }
+
+    fn step(&mut self, _observation: &RawObservation<'_>) -> Result<Step, Error> {
+        self.next = (self.next + 1).min(self.commands.len() - 1);
+        let commands = self.commands[self.next];
+        let (lo, hi) = self.widths;
+        let span = (hi - lo).max(1e-9);
+        let gripper = (0.1 + 0.8 * ((commands[7] as f64 - lo) / span)) as f32;
+        Ok(Step::Command(Control {
+            commands,
+            gripper,
+            points_encoded: Vec::new(),
+            points_predicted: Vec::new(),
+            hidden: Vec::new(),
+        }))
+    }
+}
 
 /// Options of a rollout.
 #[derive(Debug, Clone, Copy)]
@@ -41,6 +195,87 @@ pub struct RolloutOptions {
     pub alpha: f64,
     /// Physical variation of the props.
     pub variation: PropVariation,
+    /// How the joint targets are interpolated between model steps.
+    pub interpolation: Interpolation,
+}
+
+/// How the model-rate joint targets are interpolated over each control period. Either way
+/// the new target is reached at the end of the period, so neither adds delay.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Interpolation {
+    /// Linear (first-order hold): the velocity jumps at every model step.
+    Linear,
+    /// Cubic Hermite: starts with the velocity the previous period ended with and ends
+    /// with this period's mean velocity, so the target's velocity is continuous.
+    #[default]
+    Cubic,
+}
+
+impl std::str::FromStr for Interpolation {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "linear" => Ok(Self::Linear),
+            "cubic" => Ok(Self::Cubic),
+            _ => Err(format!("unknown interpolation `{s}` (linear, cubic)")),
+        }
+    }
+}
+
+/// One control period of the joint target: a cubic Hermite segment.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    from: [f64; 7],
+    to: [f64; 7],
+    v0: [f64; 7],
+    v1: [f64; 7],
+}
+
+impl Segment {
+    /// Holding still at `q`.
+    fn hold(q: [f64; 7]) -> Self {
+        Self {
+            from: q,
+            to: q,
+            v0: [0.0; 7],
+            v1: [0.0; 7],
+        }
+    }
+
+    /// The segment from this one's end to `target` over `period`.
+    fn next(&self, target: [f64; 7], period: f64, interpolation: Interpolation) -> Self {
+        let mean: [f64; 7] = std::array::from_fn(|i| (target[i] - self.to[i]) / period);
+        Self {
+            from: self.to,
+            to: target,
+            v0: match interpolation {
+                Interpolation::Linear => mean,
+                Interpolation::Cubic => self.v1,
+            },
+            v1: mean,
+        }
+    }
+
+    /// The target `t` seconds into the segment (held at its end after `period`), within
+    /// `limits`.
+    fn at(&self, t: f64, period: f64, limits: &[(f64, f64)]) -> [f64; 7] {
+        let s = (t / period).clamp(0.0, 1.0);
+        let (s2, s3) = (s * s, s * s * s);
+        let (h00, h10, h01, h11) = (
+            2.0 * s3 - 3.0 * s2 + 1.0,
+            s3 - 2.0 * s2 + s,
+            -2.0 * s3 + 3.0 * s2,
+            s3 - s2,
+        );
+        std::array::from_fn(|i| {
+            let q = h00 * self.from[i]
+                + h10 * period * self.v0[i]
+                + h01 * self.to[i]
+                + h11 * period * self.v1[i];
+            q.clamp(limits[i].0, limits[i].1)
+        })
+    }
 }
 
 impl Trial {
@@ -66,6 +301,7 @@ impl Trial {
             model_steps: 0,
             tracking_error: f64::NAN,
             joints: Vec::new(),
+            commands: Vec::new(),
             hidden: Vec::new(),
             frames: Vec::new(),
         }
@@ -109,6 +345,7 @@ impl Default for RolloutOptions {
             hidden: false,
             alpha: 1.0,
             variation: PropVariation::default(),
+            interpolation: Interpolation::default(),
         }
     }
 }
@@ -145,6 +382,9 @@ pub struct Trial {
     /// Measured arm joints at each model step.
     #[serde(skip)]
     pub joints: Vec<[f32; 7]>,
+    /// The controller's command (7 joint targets, gripper width) at each model step.
+    #[serde(skip)]
+    pub commands: Vec<[f32; 8]>,
     /// Hidden states per model step, per cell (only with [`RolloutOptions::hidden`]).
     #[serde(skip)]
     pub hidden: Vec<Vec<Vec<f32>>>,
@@ -153,24 +393,30 @@ pub struct Trial {
     pub frames: Vec<RgbImage>,
 }
 
-/// Runs one closed-loop trial of `policy` on `task` at `placement`.
+/// Runs one closed-loop trial of `controller` on `task` at `placement`. The renderer is
+/// needed when the controller looks at the image or frames are recorded.
 pub fn rollout(
     task: &dyn Task,
     placement: &Placement,
     index: usize,
     seed: u64,
-    policy: &mut Policy,
-    renderer: &mut Renderer,
+    controller: &mut dyn Controller,
+    mut renderer: Option<&mut Renderer>,
     options: RolloutOptions,
 ) -> Result<Trial, Error> {
     let mut scene = task.build(placement, seed)?;
     options.variation.apply(&mut scene)?;
     let mut monitor = EpisodeMonitor::default();
     monitor.observe(task, &scene);
-    policy.reset();
-    policy.set_mixing(options.alpha)?;
-    let size = policy.image_size() as u32;
-    let camera = task.camera(size);
+    controller.reset();
+    controller.set_mixing(options.alpha)?;
+    let size = controller.image_size() as u32;
+    if (size > 0 || options.frames) && renderer.is_none() {
+        return Err(Error::Run(
+            "this rollout renders images but was given no renderer".into(),
+        ));
+    }
+    let camera = task.camera(if size > 0 { size } else { FRAME_VIEW });
     let birdseye = CameraKind::Birdseye.camera_for(Some(task), 192);
     let chain = scene
         .panda
@@ -187,13 +433,13 @@ pub fn rollout(
         .collect();
     let sensor_dt = scene.world.dt() * scene.world.clock().steps_per_sensor() as f64;
     let control_dt = sensor_dt * scene.world.clock().sensors_per_control() as f64;
-    let grip = &policy.normalization().commands;
-    let (closed_width, open_width) = (grip.min[7], grip.max[7]);
+    let (closed_width, open_width) = controller.gripper_widths();
     let mut gripper_open = true;
     let mut tcp: Vec<[f64; 3]> = Vec::new();
     let mut points: Vec<Vec<[f32; 2]>> = Vec::new();
     let mut hidden = Vec::new();
     let mut joints = Vec::new();
+    let mut commands = Vec::new();
     let mut frames = Vec::new();
     let mut failure = None;
     let mut success = false;
@@ -203,12 +449,12 @@ pub fn rollout(
     };
     push_tcp(&scene, &mut tcp);
     let mut control_due = true;
-    let mut target_from = {
+    let mut segment = Segment::hold({
         let c = scene.panda.commanded();
         std::array::from_fn::<f64, 7, _>(|i| c[i])
-    };
-    let mut target_to = target_from;
+    });
     let mut since_command = 0.0f64;
+    let mut steps = 0usize;
     loop {
         if control_due {
             if task.success(&scene) {
@@ -229,31 +475,41 @@ pub fn rollout(
             };
             let f = |v: [f64; 8]| v.map(|x| x as f32);
             let (m, c, t) = (f(m), f(c), f(t));
-            let frame = renderer.render(&scene.world, &camera)?;
-            let out = match policy.step(&RawObservation {
-                image: frame.as_raw(),
+            let frame = match renderer.as_deref_mut() {
+                Some(r) if size > 0 || options.frames => Some(r.render(&scene.world, &camera)?),
+                _ => None,
+            };
+            let observation = RawObservation {
+                image: frame.as_ref().map_or(&[][..], |f| f.as_raw()),
                 commands: &c,
                 joints: &m,
                 torques: &t,
-            }) {
-                Ok(o) => o,
-                Err(dpl_model::policy::PolicyError::NonFiniteOutput(_)) => {
+            };
+            let out = match controller.step(&observation)? {
+                Step::Command(out) if out.commands.iter().all(|v| v.is_finite()) => out,
+                _ => {
                     failure = Some(FailureKind::NanOutput);
                     break;
                 }
-                Err(e) => return Err(e.into()),
             };
-            points.push(out.points_encoded.clone());
+            if !out.points_encoded.is_empty() {
+                points.push(out.points_encoded.clone());
+            }
+            steps += 1;
             joints.push(std::array::from_fn(|i| m[i]));
+            commands.push(out.commands);
             if options.hidden {
                 hidden.push(out.hidden.clone());
             }
-            if options.frames {
-                let scale = 192 / size.max(1);
-                let mut view = upscale(frame.as_raw(), size as usize, scale.max(1));
+            if let (Some(r), Some(frame)) = (renderer.as_deref_mut(), &frame)
+                && options.frames
+            {
+                let side = frame.width();
+                let scale = 192 / side.max(1);
+                let mut view = upscale(frame.as_raw(), side as usize, scale.max(1));
                 draw_points(&mut view, &out.points_encoded, false);
                 draw_points(&mut view, &out.points_predicted, true);
-                let bird = renderer.render(&scene.world, &birdseye)?.to_image();
+                let bird = r.render(&scene.world, &birdseye)?.to_image();
                 let mut pair = RgbImage::new(
                     view.width() + bird.width(),
                     bird.height().max(view.height()),
@@ -262,12 +518,11 @@ pub fn rollout(
                 image::imageops::replace(&mut pair, &bird, view.width() as i64, 0);
                 frames.push(pair);
             }
-            target_from = target_to;
-            for (i, v) in target_to.iter_mut().enumerate() {
-                *v = (out.commands[i] as f64).clamp(limits[i].0, limits[i].1);
-            }
+            let target: [f64; 7] =
+                std::array::from_fn(|i| (out.commands[i] as f64).clamp(limits[i].0, limits[i].1));
+            segment = segment.next(target, control_dt, options.interpolation);
             since_command = 0.0;
-            let g = out.commands_normalized[7];
+            let g = out.gripper;
             if gripper_open && g < GRIPPER_CLOSE {
                 gripper_open = false;
             } else if !gripper_open && g > GRIPPER_OPEN {
@@ -284,9 +539,7 @@ pub fn rollout(
                 .map_err(|e| Error::Run(format!("gripper command: {e}")))?;
         }
         since_command += scene.world.dt();
-        let f = (since_command / control_dt).min(1.0);
-        let q: [f64; 7] =
-            std::array::from_fn(|i| target_from[i] + (target_to[i] - target_from[i]) * f);
+        let q = segment.at(since_command, control_dt, &limits);
         scene
             .panda
             .command_joints(&q)
@@ -314,10 +567,15 @@ pub fn rollout(
         duration: scene.world.time(),
         failure,
         jerk: jerk_sum(&tcp, sensor_dt),
-        attention_rate: attention_rate(&points, control_dt),
-        model_steps: points.len(),
+        attention_rate: if points.is_empty() {
+            f64::NAN
+        } else {
+            attention_rate(&points, control_dt)
+        },
+        model_steps: steps,
         tracking_error: f64::NAN,
         joints,
+        commands,
         hidden,
         frames,
     })
@@ -363,5 +621,103 @@ mod fault_tests {
                 .as_deref()
                 .is_some_and(|m| m.contains("episode 4"))
         );
+    }
+}
+
+#[cfg(test)]
+mod interpolation_tests {
+    use super::*;
+
+    const T: f64 = 0.1;
+    const FREE: [(f64, f64); 7] = [(-10.0, 10.0); 7];
+
+    /// Central-difference velocity of the segment at `t`.
+    fn velocity(s: &Segment, t: f64) -> [f64; 7] {
+        let h = 1e-6;
+        let (a, b) = (s.at(t + h, T, &FREE), s.at(t - h, T, &FREE));
+        std::array::from_fn(|i| (a[i] - b[i]) / (2.0 * h))
+    }
+
+    #[test]
+    fn both_interpolations_reach_each_target_at_the_end_of_the_period() {
+        for interpolation in [Interpolation::Linear, Interpolation::Cubic] {
+            let mut s = Segment::hold([0.0; 7]);
+            for target in [[0.1; 7], [0.3; 7], [0.25; 7], [0.25; 7]] {
+                s = s.next(target, T, interpolation);
+                let end = s.at(T, T, &FREE);
+                assert!(end.iter().zip(&target).all(|(a, b)| (a - b).abs() < 1e-12));
+                // Held after the period when the next command is late.
+                assert_eq!(s.at(2.0 * T, T, &FREE), end);
+            }
+        }
+    }
+
+    #[test]
+    fn the_linear_hold_is_a_straight_line_and_the_cubic_keeps_velocity_continuous() {
+        let targets = [[0.1; 7], [0.4; 7], [0.45; 7]];
+        let (mut lin, mut cub) = (Segment::hold([0.0; 7]), Segment::hold([0.0; 7]));
+        let mut previous_end_velocity = [0.0; 7];
+        for (k, target) in targets.iter().enumerate() {
+            lin = lin.next(*target, T, Interpolation::Linear);
+            cub = cub.next(*target, T, Interpolation::Cubic);
+            let mid = lin.at(0.5 * T, T, &FREE);
+            assert!((mid[0] - 0.5 * (lin.from[0] + target[0])).abs() < 1e-12);
+            // The cubic starts with the velocity the previous period ended with.
+            let v0 = velocity(&cub, 1e-5);
+            assert!(
+                (v0[0] - previous_end_velocity[0]).abs() < 1e-2,
+                "period {k}: starts at {} rad/s, the last ended at {}",
+                v0[0],
+                previous_end_velocity[0]
+            );
+            previous_end_velocity = velocity(&cub, T - 1e-5);
+            let mean = (target[0] - cub.from[0]) / T;
+            assert!((previous_end_velocity[0] - mean).abs() < 1e-2);
+        }
+    }
+
+    #[test]
+    fn the_target_stays_within_the_joint_limits() {
+        let limits = [(-0.2, 0.2); 7];
+        let s = Segment::hold([0.0; 7]).next([0.2; 7], T, Interpolation::Cubic);
+        let s = s.next([-0.2; 7], T, Interpolation::Cubic);
+        for k in 0..=20 {
+            let q = s.at(k as f64 * T / 20.0, T, &limits);
+            assert!(q.iter().all(|v| (-0.2..=0.2).contains(v)), "{q:?}");
+        }
+    }
+
+    #[test]
+    fn a_command_replay_answers_the_next_sample_and_holds_the_last() {
+        let commands: Vec<[f32; 8]> = (0..3)
+            .map(|k| {
+                let mut c = [k as f32; 8];
+                c[7] = if k < 2 { 0.08 } else { 0.0 };
+                c
+            })
+            .collect();
+        let mut replay = CommandReplay::new(commands).unwrap();
+        assert_eq!(replay.gripper_widths(), (0.0, 0.08f32 as f64));
+        let obs = RawObservation {
+            image: &[],
+            commands: &[],
+            joints: &[],
+            torques: &[],
+        };
+        let mut answers = Vec::new();
+        for _ in 0..4 {
+            match replay.step(&obs).unwrap() {
+                Step::Command(c) => answers.push((c.commands[0], c.gripper)),
+                Step::NonFinite => panic!("a finite replay answered non-finite"),
+            }
+        }
+        assert_eq!(
+            answers.iter().map(|a| a.0).collect::<Vec<_>>(),
+            [1.0, 2.0, 2.0, 2.0]
+        );
+        assert!((answers[0].1 - 0.9).abs() < 1e-6 && (answers[1].1 - 0.1).abs() < 1e-6);
+        replay.reset();
+        assert!(matches!(replay.step(&obs).unwrap(), Step::Command(c) if c.commands[0] == 1.0));
+        assert!(CommandReplay::new(Vec::new()).is_err());
     }
 }

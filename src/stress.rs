@@ -296,7 +296,7 @@ pub fn run_episode(
                     index,
                     spec.seed,
                     policy,
-                    renderer,
+                    Some(renderer),
                     options,
                 )
             });

@@ -62,6 +62,7 @@ fn check_shape(r: &EvalReport, trials: usize) {
         r.jerk.mean,
         r.attention_rate.mean,
         r.demo_jerk.mean,
+        r.replay.jerk.mean,
         r.tracking_error.mean,
     ] {
         assert!(v.is_finite() && v >= 0.0, "{r:?}");
@@ -70,6 +71,41 @@ fn check_shape(r: &EvalReport, trials: usize) {
         assert!(t.model_steps > 10, "{t:?}");
         assert!(t.jerk.is_finite() && t.attention_rate.is_finite() && t.progress.is_finite());
         assert!(t.success || t.failure.is_some());
+    }
+}
+
+/// The control path itself can do every task: the scripted demonstrations' commands,
+/// sampled at the model rate and replayed through the closed loop (interpolation, gripper
+/// hysteresis, episode end), succeed — so a model that imitated them perfectly would too.
+#[test]
+fn scripted_commands_replayed_at_the_model_rate_do_every_task() {
+    use dpl_testbed::rollout::{CommandReplay, RolloutOptions, rollout};
+    for task in dpl_tasks::tasks() {
+        let name = task.name();
+        let placements = task.placements().unwrap().evaluation(3, 5, 1.0);
+        for (i, p) in placements.iter().enumerate() {
+            let seed = 40 + i as u64;
+            let (outcome, rec, _) =
+                dpl_tasks::run_demo(task.as_ref(), p, seed, Default::default()).unwrap();
+            assert!(outcome.success, "{name}: the demonstrator itself failed");
+            let mut replay = CommandReplay::new(rec.downsample(5).commands).unwrap();
+            let trial = rollout(
+                task.as_ref(),
+                p,
+                i,
+                seed,
+                &mut replay,
+                None,
+                RolloutOptions::default(),
+            )
+            .unwrap();
+            assert!(
+                trial.success,
+                "{name} placement {i}: the replayed commands failed: {:?} (progress {:.3})",
+                trial.failure, trial.progress
+            );
+            assert!(trial.jerk.is_finite() && trial.attention_rate.is_nan());
+        }
     }
 }
 

@@ -361,11 +361,14 @@ impl Normalization {
 /// σ = `joint_noise` × 0.8 (the width of the normalised range [0.1, 0.9]); every image pixel
 /// gets Gaussian noise σ = `image_noise` and every frame a uniform brightness shift within
 /// ±`brightness` (eipl's tutorials use σ 0.1 × range on joints, σ 0.02 and colour jitter on
-/// images).
+/// images). The joint noise is what makes a model look at the image: with σ 0.05 the
+/// drawer models of the quick profile reproduced one mean approach whatever the placement
+/// (the joint history alone identifies a demonstration in training), with eipl's 0.1 their
+/// approach follows the drawer.
 #[derive(Config, Debug, PartialEq)]
 pub struct NoiseConfig {
     /// Joint-modality noise as a fraction of the normalised range.
-    #[config(default = 0.05)]
+    #[config(default = 0.1)]
     pub joint_noise: f64,
     /// Per-pixel Gaussian σ on images in [0, 1].
     #[config(default = 0.02)]

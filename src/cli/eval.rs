@@ -27,6 +27,10 @@ pub struct EvalArgs {
     /// Input mixing α: x = α·observed + (1−α)·predicted (joint modalities).
     #[arg(long, default_value_t = 1.0)]
     alpha: f64,
+    /// How the 10 Hz joint targets are interpolated between model steps: cubic (velocity
+    /// continuous) or linear (first-order hold).
+    #[arg(long, default_value = "cubic")]
+    interpolation: dpl_testbed::rollout::Interpolation,
     /// Write the report as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -39,6 +43,9 @@ pub struct EvalArgs {
     /// Write the per-trial CSV here.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Write one per-step CSV per trial here (measured joints and commands at 10 Hz).
+    #[arg(long)]
+    trace: Option<PathBuf>,
 }
 
 /// Run the whole pipeline (demos → train → eval) for tasks × models × seeds.
@@ -98,6 +105,17 @@ pub fn print_report(r: &EvalReport) {
         r.wall_seconds,
         r.realtime_factor
     );
+    println!(
+        "  reference: the scripted commands replayed at the model rate through the same loop: success {:.1}%, jerk {:.1} ± {:.1} m²/s⁶{}",
+        100.0 * r.replay.success_rate,
+        r.replay.jerk.mean,
+        r.replay.jerk.std,
+        if r.replay.failures.is_empty() {
+            String::new()
+        } else {
+            format!(", failures {:?}", r.replay.failures)
+        }
+    );
     for p in &r.pca {
         println!(
             "  PCA h[{}]: jerk {:.2} /s⁶, explained {:?}",
@@ -109,7 +127,7 @@ pub fn print_report(r: &EvalReport) {
 /// Runs `dpl eval`.
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let ckpt = load_run(&args.run)?;
-    for dir in [&args.gif, &args.pca].into_iter().flatten() {
+    for dir in [&args.gif, &args.pca, &args.trace].into_iter().flatten() {
         std::fs::create_dir_all(dir)?;
     }
     let report = evaluate(
@@ -121,7 +139,9 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             threads: args.threads,
             gif_dir: args.gif.clone(),
             pca_dir: args.pca.clone(),
+            trace_dir: args.trace.clone(),
             alpha: args.alpha,
+            interpolation: args.interpolation,
             range_scale: 1.0,
         },
     )?;
