@@ -241,30 +241,13 @@ pub fn evaluate(
     }
     let demo_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.jerk).collect();
     let replays: Vec<&Trial> = demos.iter().flatten().map(|d| &d.replay).collect();
-    let mut replay_failures = BTreeMap::new();
-    for t in &replays {
-        if let Some(f) = t.failure {
-            *replay_failures.entry(f.name().to_string()).or_insert(0) += 1;
-        }
-    }
     let replay = ReplayReference {
         success_rate: replays.iter().filter(|t| t.success).count() as f64
             / replays.len().max(1) as f64,
-        jerk: Stat::of(
-            &replays
-                .iter()
-                .map(|t| t.jerk)
-                .filter(|j| j.is_finite())
-                .collect::<Vec<_>>(),
-        ),
-        failures: replay_failures,
+        jerk: Stat::of(&finite(replays.iter().copied(), |t| t.jerk)),
+        failures: failure_counts(replays.iter().copied()),
     };
-    let mut failures = BTreeMap::new();
-    for t in &trials {
-        if let Some(f) = t.failure {
-            *failures.entry(f.name().to_string()).or_insert(0) += 1;
-        }
-    }
+    let failures = failure_counts(&trials);
     let mut pca = Vec::new();
     if let (Some(dir), Some(first)) = (&options.pca_dir, trials.first_mut()) {
         let names = Policy::from_checkpoint(ckpt, &device)?.cell_names();
@@ -302,10 +285,7 @@ pub fn evaluate(
     let successes = trials.iter().filter(|t| t.success).count();
     // Faulted episodes have no metrics (NaN): the statistics are over the others, the
     // success rate over all.
-    let finite = |f: fn(&Trial) -> f64| -> Vec<f64> {
-        trials.iter().map(f).filter(|v| v.is_finite()).collect()
-    };
-    let simulated: f64 = finite(|t| t.duration).iter().sum();
+    let simulated: f64 = finite(&trials, |t| t.duration).iter().sum();
     Ok(EvalReport {
         task: task.name().to_string(),
         model: ckpt.meta.model.variant.name().to_string(),
@@ -313,9 +293,9 @@ pub fn evaluate(
         seed: options.seed,
         interpolation: options.interpolation,
         success_rate: successes as f64 / trials.len() as f64,
-        jerk: Stat::of(&finite(|t| t.jerk)),
-        attention_rate: Stat::of(&finite(|t| t.attention_rate)),
-        tracking_error: Stat::of(&finite(|t| t.tracking_error)),
+        jerk: Stat::of(&finite(&trials, |t| t.jerk)),
+        attention_rate: Stat::of(&finite(&trials, |t| t.attention_rate)),
+        tracking_error: Stat::of(&finite(&trials, |t| t.tracking_error)),
         demo_jerk: Stat::of(&demo_jerk),
         replay,
         failures,
@@ -324,6 +304,24 @@ pub fn evaluate(
         realtime_factor: if wall > 0.0 { simulated / wall } else { 0.0 },
         trials,
     })
+}
+
+/// The finite values of `metric` over `trials` (faulted episodes have NaN metrics).
+fn finite<'a>(trials: impl IntoIterator<Item = &'a Trial>, metric: fn(&Trial) -> f64) -> Vec<f64> {
+    trials
+        .into_iter()
+        .map(metric)
+        .filter(|v| v.is_finite())
+        .collect()
+}
+
+/// How many of `trials` failed for each reason.
+fn failure_counts<'a>(trials: impl IntoIterator<Item = &'a Trial>) -> BTreeMap<String, usize> {
+    let mut counts = BTreeMap::new();
+    for f in trials.into_iter().filter_map(|t| t.failure) {
+        *counts.entry(f.name().to_string()).or_insert(0) += 1;
+    }
+    counts
 }
 
 /// The scripted demonstration at one evaluation placement.

@@ -396,10 +396,10 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
 
 /// Reads back the fields of a saved report that the tables need.
 fn cached_report(v: &serde_json::Value) -> Option<EvalReport> {
-    let stat = |k: &str| -> Option<crate::eval::Stat> {
+    let stat = |node: &serde_json::Value| -> Option<crate::eval::Stat> {
         Some(crate::eval::Stat {
-            mean: v[k]["mean"].as_f64().unwrap_or(f64::NAN),
-            std: v[k]["std"].as_f64().unwrap_or(f64::NAN),
+            mean: node["mean"].as_f64().unwrap_or(f64::NAN),
+            std: node["std"].as_f64().unwrap_or(f64::NAN),
         })
     };
     Some(EvalReport {
@@ -410,16 +410,13 @@ fn cached_report(v: &serde_json::Value) -> Option<EvalReport> {
         interpolation: serde_json::from_value(v["interpolation"].clone()).unwrap_or_default(),
         trials: vec![],
         success_rate: v["success_rate"].as_f64()?,
-        jerk: stat("jerk")?,
-        attention_rate: stat("attention_rate")?,
-        tracking_error: stat("tracking_error")?,
-        demo_jerk: stat("demo_jerk")?,
+        jerk: stat(&v["jerk"])?,
+        attention_rate: stat(&v["attention_rate"])?,
+        tracking_error: stat(&v["tracking_error"])?,
+        demo_jerk: stat(&v["demo_jerk"])?,
         replay: crate::eval::ReplayReference {
             success_rate: v["replay"]["success_rate"].as_f64().unwrap_or(f64::NAN),
-            jerk: crate::eval::Stat {
-                mean: v["replay"]["jerk"]["mean"].as_f64().unwrap_or(f64::NAN),
-                std: v["replay"]["jerk"]["std"].as_f64().unwrap_or(f64::NAN),
-            },
+            jerk: stat(&v["replay"]["jerk"])?,
             failures: Default::default(),
         },
         failures: Default::default(),

@@ -104,10 +104,7 @@ impl Controller for Policy {
             Err(dpl_model::policy::PolicyError::NonFiniteOutput(_)) => return Ok(Step::NonFinite),
             Err(e) => return Err(e.into()),
         };
-        let mut commands = [0.0f32; 8];
-        for (c, v) in commands.iter_mut().zip(&out.commands) {
-            *c = *v;
-        }
+        let commands = std::array::from_fn(|i| out.commands.get(i).copied().unwrap_or(f32::NAN));
         Ok(Step::Command(Control {
             commands,
             gripper: out.commands_normalized.get(7).copied().unwrap_or(f32::NAN),
@@ -173,7 +170,8 @@ impl Controller for CommandReplay {
         let commands = self.commands[self.next];
         let (lo, hi) = self.widths;
         let span = (hi - lo).max(1e-9);
-        let gripper = (0.1 + 0.8 * ((commands[7] as f64 - lo) / span)) as f32;
+        let (low, high) = (dpl_model::Bounds::LOW, dpl_model::Bounds::HIGH);
+        let gripper = (low + (high - low) * ((commands[7] as f64 - lo) / span)) as f32;
         Ok(Step::Command(Control {
             commands,
             gripper,
@@ -454,7 +452,6 @@ pub fn rollout(
         std::array::from_fn::<f64, 7, _>(|i| c[i])
     });
     let mut since_command = 0.0f64;
-    let mut steps = 0usize;
     loop {
         if control_due {
             if task.success(&scene) {
@@ -495,7 +492,6 @@ pub fn rollout(
             if !out.points_encoded.is_empty() {
                 points.push(out.points_encoded.clone());
             }
-            steps += 1;
             joints.push(std::array::from_fn(|i| m[i]));
             commands.push(out.commands);
             if options.hidden {
@@ -572,7 +568,7 @@ pub fn rollout(
         } else {
             attention_rate(&points, control_dt)
         },
-        model_steps: steps,
+        model_steps: joints.len(),
         tracking_error: f64::NAN,
         joints,
         commands,
