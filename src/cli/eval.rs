@@ -1,5 +1,6 @@
 //! `dpl eval` and `dpl reproduce`.
 
+use anyhow::Context;
 use clap::Args;
 use dpl_testbed::eval::{EvalOptions, EvalReport, evaluate, trials_csv};
 use dpl_testbed::reproduce::{Profile, ReproduceOptions, reproduce};
@@ -128,7 +129,8 @@ pub fn print_report(r: &EvalReport) {
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let ckpt = load_run(&args.run)?;
     for dir in [&args.gif, &args.pca, &args.trace].into_iter().flatten() {
-        std::fs::create_dir_all(dir)?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the output directory {}", dir.display()))?;
     }
     let report = evaluate(
         &ckpt,
