@@ -6,7 +6,9 @@
 use crate::Error;
 use crate::metrics::{jerk_sum, mean_std, pca3};
 use crate::plot::{LinePlot, Series};
-use crate::rollout::{CommandReplay, Interpolation, RolloutOptions, Trial, guarded, rollout};
+use crate::rollout::{
+    CommandReplay, GripperInput, Interpolation, RolloutOptions, Trial, guarded, rollout,
+};
 use dpl_model::{Checkpoint, Policy};
 use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_tasks::{DemoOptions, Task, run_demo};
@@ -34,6 +36,8 @@ pub struct EvalOptions {
     pub alpha: f64,
     /// How the joint targets are interpolated between model steps.
     pub interpolation: Interpolation,
+    /// What the model observes as the gripper entry of its last command.
+    pub gripper_input: GripperInput,
     /// Placements spread: 1 = the training square.
     pub range_scale: f64,
 }
@@ -49,6 +53,7 @@ impl Default for EvalOptions {
             trace_dir: None,
             alpha: 1.0,
             interpolation: Interpolation::default(),
+            gripper_input: GripperInput::default(),
             range_scale: 1.0,
         }
     }
@@ -105,6 +110,8 @@ pub struct EvalReport {
     pub seed: u64,
     /// How the joint targets were interpolated between model steps.
     pub interpolation: Interpolation,
+    /// What the model observed as the gripper entry of its last command.
+    pub gripper_input: GripperInput,
     /// Every trial.
     pub trials: Vec<Trial>,
     /// Successes / trials.
@@ -185,6 +192,7 @@ pub fn evaluate(
                         hidden: i == 0 && options.pca_dir.is_some(),
                         alpha: options.alpha,
                         interpolation: options.interpolation,
+                        gripper_input: options.gripper_input,
                         ..RolloutOptions::default()
                     };
                     let (p, seed) = (&placements[i], seeds[i]);
@@ -292,6 +300,7 @@ pub fn evaluate(
         epochs: ckpt.meta.epoch,
         seed: options.seed,
         interpolation: options.interpolation,
+        gripper_input: options.gripper_input,
         success_rate: successes as f64 / trials.len() as f64,
         jerk: Stat::of(&finite(&trials, |t| t.jerk)),
         attention_rate: Stat::of(&finite(&trials, |t| t.attention_rate)),

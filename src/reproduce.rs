@@ -408,6 +408,9 @@ fn cached_report(v: &serde_json::Value) -> Option<EvalReport> {
         epochs: v["epochs"].as_u64()? as usize,
         seed: v["seed"].as_u64()?,
         interpolation: serde_json::from_value(v["interpolation"].clone()).unwrap_or_default(),
+        // A report from before the gripper input was recorded observed the sent width: it
+        // is stale, and the evaluation runs again.
+        gripper_input: serde_json::from_value(v["gripper_input"].clone()).ok()?,
         trials: vec![],
         success_rate: v["success_rate"].as_f64()?,
         jerk: stat(&v["jerk"])?,

@@ -10,7 +10,12 @@
 //! without either the servo's rate limiter turns every 10 Hz step into bang-bang
 //! acceleration and the jerk is dominated by that artefact). The gripper follows the predicted gripper command through a hysteresis: it closes when the
 //! normalised command falls below 0.3 and opens when it rises above 0.7 (eipl's
-//! thresholds). An episode ends at success, at the task's time limit, at a physics blow-up
+//! thresholds). What the model observes as the gripper entry of its last command is, by
+//! default, its own previous gripper prediction ([`GripperInput::Predicted`]): the
+//! demonstrations record a commanded gripper that ramps from open to closed over several
+//! model steps, and a model fed back the thresholded width — still fully open until its
+//! prediction crosses 0.3 — sees the ramp never start and keeps predicting its first
+//! step. [`GripperInput::Sent`] feeds the thresholded width instead. An episode ends at success, at the task's time limit, at a physics blow-up
 //! or when the model produces a non-finite value. An episode that reaches the time limit is
 //! classified by the task's [`EpisodeMonitor`] (missed grasp, handle miss, slip/drop,
 //! joint-limit hit, timeout).
@@ -195,6 +200,40 @@ pub struct RolloutOptions {
     pub variation: PropVariation,
     /// How the joint targets are interpolated between model steps.
     pub interpolation: Interpolation,
+    /// What the controller observes as the gripper entry of the last command.
+    pub gripper_input: GripperInput,
+}
+
+/// What a controller observes as the gripper entry of its last command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GripperInput {
+    /// Its own gripper prediction of the previous model step (continuous, raw units), as
+    /// the demonstrations' commanded gripper is: it ramps while the gripper closes.
+    #[default]
+    Predicted,
+    /// The width sent to the gripper after the hysteresis (open or closed).
+    Sent,
+}
+
+impl std::str::FromStr for GripperInput {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "predicted" => Ok(Self::Predicted),
+            "sent" => Ok(Self::Sent),
+            _ => Err(format!("unknown gripper input `{s}` (predicted, sent)")),
+        }
+    }
+}
+
+impl std::fmt::Display for GripperInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Predicted => "predicted",
+            Self::Sent => "sent",
+        })
+    }
 }
 
 /// How the model-rate joint targets are interpolated over each control period. Either way
@@ -344,6 +383,7 @@ impl Default for RolloutOptions {
             alpha: 1.0,
             variation: PropVariation::default(),
             interpolation: Interpolation::default(),
+            gripper_input: GripperInput::default(),
         }
     }
 }
@@ -452,6 +492,7 @@ pub fn rollout(
         std::array::from_fn::<f64, 7, _>(|i| c[i])
     });
     let mut since_command = 0.0f64;
+    let mut last_gripper: Option<f32> = None;
     loop {
         if control_due {
             if task.success(&scene) {
@@ -471,7 +512,10 @@ pub fn rollout(
                 ),
             };
             let f = |v: [f64; 8]| v.map(|x| x as f32);
-            let (m, c, t) = (f(m), f(c), f(t));
+            let (m, mut c, t) = (f(m), f(c), f(t));
+            if let (GripperInput::Predicted, Some(g)) = (options.gripper_input, last_gripper) {
+                c[7] = g;
+            }
             let frame = match renderer.as_deref_mut() {
                 Some(r) if size > 0 || options.frames => Some(r.render(&scene.world, &camera)?),
                 _ => None,
@@ -494,6 +538,7 @@ pub fn rollout(
             }
             joints.push(std::array::from_fn(|i| m[i]));
             commands.push(out.commands);
+            last_gripper = Some(out.commands[7]);
             if options.hidden {
                 hidden.push(out.hidden.clone());
             }
@@ -715,5 +760,74 @@ mod interpolation_tests {
         replay.reset();
         assert!(matches!(replay.step(&obs).unwrap(), Step::Command(c) if c.commands[0] == 1.0));
         assert!(CommandReplay::new(Vec::new()).is_err());
+    }
+
+    /// Holds the ready pose and predicts a gripper width inside the hysteresis band,
+    /// recording the gripper entry of every command it observes; non-finite after 4 steps.
+    struct BandGripper {
+        observed: Vec<f32>,
+    }
+
+    impl Controller for BandGripper {
+        fn reset(&mut self) {
+            self.observed.clear();
+        }
+        fn image_size(&self) -> usize {
+            0
+        }
+        fn gripper_widths(&self) -> (f64, f64) {
+            (0.0, 0.08)
+        }
+        fn set_mixing(&mut self, _alpha: f64) -> Result<(), Error> {
+            Ok(())
+        }
+        fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error> {
+            self.observed.push(observation.commands[7]);
+            if self.observed.len() > 4 {
+                return Ok(Step::NonFinite);
+            }
+            let mut commands = [0.0f32; 8];
+            for (c, q) in commands.iter_mut().zip(panda::READY) {
+                *c = q as f32;
+            }
+            commands[7] = 0.05;
+            Ok(Step::Command(Control {
+                commands,
+                gripper: 0.5,
+                points_encoded: Vec::new(),
+                points_predicted: Vec::new(),
+                hidden: Vec::new(),
+            }))
+        }
+    }
+
+    #[test]
+    fn the_model_observes_its_own_gripper_prediction_unless_told_to_observe_the_sent_width() {
+        let task = dpl_tasks::task("drawer").unwrap();
+        let placement = Placement {
+            dx: 0.0,
+            dy: 0.0,
+            yaw: 0.0,
+            split: dpl_tasks::Split::Evaluation,
+        };
+        for (input, expected) in [
+            (GripperInput::Predicted, 0.05f32),
+            (GripperInput::Sent, 0.08),
+        ] {
+            let mut controller = BandGripper {
+                observed: Vec::new(),
+            };
+            let options = RolloutOptions {
+                gripper_input: input,
+                ..RolloutOptions::default()
+            };
+            let trial = rollout(&*task, &placement, 0, 7, &mut controller, None, options).unwrap();
+            assert_eq!(trial.failure, Some(FailureKind::NanOutput));
+            // The first observation is the robot's initial (open) command either way.
+            assert!((controller.observed[0] - 0.08).abs() < 1e-6, "{input}");
+            for &g in &controller.observed[1..] {
+                assert!((g - expected).abs() < 1e-6, "{input}: observed {g}");
+            }
+        }
     }
 }

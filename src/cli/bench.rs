@@ -67,6 +67,9 @@ pub enum BenchCommand {
         /// Timed optimisation steps per variant (after two warm-up steps).
         #[arg(long, default_value_t = 3)]
         iterations: usize,
+        /// Image side in pixels (64: Table I; the quick profile trains at 32).
+        #[arg(long, default_value_t = 64)]
+        image_size: usize,
         /// Also time each part of the step (per layer forward and backward, recurrent
         /// part, optimizer, data) and print the breakdown.
         #[arg(long)]
@@ -172,7 +175,7 @@ fn bench_demos(num: usize, json: bool) -> anyhow::Result<()> {
 fn bench_train(
     backends: &[String],
     kernels: &[String],
-    shape: (usize, usize, usize),
+    shape: (usize, usize, usize, usize),
     breakdown: bool,
     json: bool,
 ) -> anyhow::Result<()> {
@@ -184,10 +187,14 @@ fn bench_train(
     use dpl_model::profile::{ProfileConfig, profile_step};
     use dpl_model::recurrent::Variant;
     use dpl_model::synthetic::moving_blob_batch;
-    let (batch, steps, iterations) = shape;
+    let (batch, steps, iterations, image_size) = shape;
     anyhow::ensure!(
         batch > 0 && steps > 1 && iterations > 0,
         "--batch, --steps (> 1) and --iterations must be positive"
+    );
+    anyhow::ensure!(
+        (8..=256).contains(&image_size),
+        "--image-size must be in 8..=256 pixels, not {image_size}"
     );
     let kernels: Vec<Kernels> = kernels
         .iter()
@@ -212,10 +219,12 @@ fn bench_train(
         };
         let device = base.autodiff();
         let backend = format!("{backend_name} ({device:?})");
-        let data = moving_blob_batch(&device, batch, steps, 64);
+        let data = moving_blob_batch(&device, batch, steps, image_size);
         for &k in &kernels {
             for variant in Variant::ALL {
-                let mut model = DplConfig::new(variant, 8).init(&device);
+                let mut model = DplConfig::new(variant, 8)
+                    .with_image_size(image_size)
+                    .init(&device);
                 model.set_kernels(k);
                 let mut optim = AdamConfig::new().init();
                 let mut elapsed = std::time::Duration::ZERO;
@@ -234,7 +243,7 @@ fn bench_train(
                 let fps = (batch * steps * iterations) as f64 / elapsed.as_secs_f64();
                 if !json {
                     println!(
-                        "train: model {variant} {fps:.1} frames/s ({k} kernels, {batch} sequences × {steps} steps, {backend})"
+                        "train: model {variant} {fps:.1} frames/s ({k} kernels, {batch} sequences × {steps} steps, {image_size}×{image_size} px, {backend})"
                     );
                 }
                 results.push(serde_json::json!({
@@ -250,7 +259,7 @@ fn bench_train(
                             steps,
                             iterations,
                             points: 8,
-                            image_size: 64,
+                            image_size,
                         },
                         &device,
                     );
@@ -368,12 +377,13 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             batch,
             steps,
             iterations,
+            image_size,
             breakdown,
             json,
         } => bench_train(
             &backends,
             &kernels,
-            (batch, steps, iterations),
+            (batch, steps, iterations, image_size),
             breakdown,
             json,
         )?,

@@ -32,6 +32,11 @@ pub struct EvalArgs {
     /// continuous) or linear (first-order hold).
     #[arg(long, default_value = "cubic")]
     interpolation: dpl_testbed::rollout::Interpolation,
+    /// What the model observes as the gripper entry of its last command: predicted (its
+    /// own previous gripper prediction, continuous, as in the demonstrations) or sent (the
+    /// width after the hysteresis: open or closed).
+    #[arg(long, default_value = "predicted")]
+    gripper_input: dpl_testbed::rollout::GripperInput,
     /// Write the report as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -144,6 +149,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             trace_dir: args.trace.clone(),
             alpha: args.alpha,
             interpolation: args.interpolation,
+            gripper_input: args.gripper_input,
             range_scale: 1.0,
         },
     )?;
