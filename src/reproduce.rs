@@ -30,6 +30,9 @@ pub enum Profile {
     Quick,
     /// Table I (64×64), 36 trials per task × model, long training: a long CPU run or a GPU.
     Paper,
+    /// For tests of the pipeline itself: 6 demonstrations at 16×16, 2 epochs, 2 trials —
+    /// seconds, and numbers that mean nothing.
+    Smoke,
 }
 
 /// The sizes of a profile.
@@ -59,7 +62,7 @@ impl Profile {
                 epochs: 60,
                 batch_size: 2,
                 learning_rate: 3e-3,
-                trials: 12,
+                trials: 36,
             },
             Self::Paper => ProfileSettings {
                 demos: 24,
@@ -69,13 +72,21 @@ impl Profile {
                 learning_rate: 1e-3,
                 trials: 36,
             },
+            Self::Smoke => ProfileSettings {
+                demos: 6,
+                image_size: 16,
+                epochs: 2,
+                batch_size: 2,
+                learning_rate: 3e-3,
+                trials: 2,
+            },
         }
     }
 
     /// The default tasks.
     pub fn default_tasks(self) -> Vec<String> {
         match self {
-            Self::Quick => vec!["drawer".into()],
+            Self::Quick | Self::Smoke => vec!["drawer".into()],
             Self::Paper => vec!["picking".into(), "drawer".into(), "door".into()],
         }
     }
@@ -93,8 +104,11 @@ pub struct ReproduceOptions {
     pub seeds: usize,
     /// Output directory.
     pub out: PathBuf,
-    /// Progress lines.
-    pub log: Box<dyn Fn(&str)>,
+    /// Trainings run at the same time (at least 1). The recurrent part of a 32-px model
+    /// does not keep two cores busy, so three at once finish sooner than one after another.
+    pub train_jobs: usize,
+    /// Progress lines (called from the training threads too).
+    pub log: Box<dyn Fn(&str) + Send + Sync>,
 }
 
 impl std::fmt::Debug for ReproduceOptions {
@@ -105,6 +119,7 @@ impl std::fmt::Debug for ReproduceOptions {
             .field("models", &self.models)
             .field("seeds", &self.seeds)
             .field("out", &self.out)
+            .field("train_jobs", &self.train_jobs)
             .finish_non_exhaustive()
     }
 }
@@ -172,6 +187,119 @@ fn finished(run: &Path, epochs: usize) -> bool {
         && run.join(MODEL_FILE).exists()
 }
 
+/// One training run of the pipeline.
+struct TrainJob {
+    variant: Variant,
+    seed: usize,
+    run: PathBuf,
+    tag: String,
+}
+
+/// Trains every unfinished run of `jobs`, at most `parallel` at a time; each run is
+/// deterministic whatever else runs beside it. The first error is returned after every
+/// started run has ended.
+fn train_all(
+    jobs: &[TrainJob],
+    data: &Path,
+    settings: &ProfileSettings,
+    parallel: usize,
+    log: &(dyn Fn(&str) + Send + Sync),
+) -> Result<(), Error> {
+    let pending: Vec<&TrainJob> = jobs
+        .iter()
+        .filter(|job| {
+            let done = finished(&job.run, settings.epochs);
+            if done {
+                log(&format!("{} train: done", job.tag));
+            }
+            !done
+        })
+        .collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let workers = parallel.clamp(1, pending.len().max(1));
+    let errors: Vec<Error> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut errors = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(job) = pending.get(i) else { break };
+                        if let Err(e) = train_one(job, data, settings, log) {
+                            log(&format!("{} train: failed: {e}", job.tag));
+                            errors.push(e);
+                        }
+                    }
+                    errors
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| vec![Error::Run("a training thread panicked".into())])
+            })
+            .collect()
+    });
+    errors.into_iter().next().map_or(Ok(()), Err)
+}
+
+/// Trains (or resumes) one run to the profile's epochs.
+fn train_one(
+    job: &TrainJob,
+    data: &Path,
+    settings: &ProfileSettings,
+    log: &(dyn Fn(&str) + Send + Sync),
+) -> Result<(), Error> {
+    let (tag, run, seed) = (&job.tag, &job.run, job.seed);
+    let resume = run.join(training::LAST_FILE).exists();
+    log(&format!(
+        "{tag} train: {} epochs{}",
+        settings.epochs,
+        if resume { " (resuming)" } else { "" }
+    ));
+    let summary = training::train(
+        &TrainOptions {
+            data: data.to_path_buf(),
+            out: run.clone(),
+            sources: ConfigSources {
+                file: None,
+                variant: if resume { None } else { Some(job.variant) },
+                epochs: Some(settings.epochs),
+                set: if resume {
+                    vec![]
+                } else {
+                    vec![
+                        format!("train.seed={seed}"),
+                        format!("train.batch_size={}", settings.batch_size),
+                        format!("train.learning_rate={}", settings.learning_rate),
+                    ]
+                },
+            },
+            resume,
+        },
+        &dpl_model::burn::prelude::Device::default().autodiff(),
+        |p| {
+            log(&format!(
+                "{tag} epoch {}/{}: loss {:.4}{} ({:.1} s)",
+                p.log.epoch,
+                p.epochs,
+                p.log.train.total,
+                p.log
+                    .validation
+                    .map_or(String::new(), |v| format!(", validation {:.4}", v.total)),
+                p.seconds
+            ));
+        },
+    )?;
+    log(&format!(
+        "{tag} train: {:.1} frames/s",
+        summary.frames_per_second
+    ));
+    Ok(())
+}
+
 /// Runs the pipeline; returns the report's path and a one-line summary.
 pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     let settings = options.profile.settings();
@@ -218,6 +346,22 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                 |_| {},
             )?;
         }
+        let jobs: Vec<TrainJob> = options
+            .models
+            .iter()
+            .flat_map(|&variant| (0..options.seeds).map(move |seed| (variant, seed)))
+            .map(|(variant, seed)| TrainJob {
+                run: out
+                    .join("runs")
+                    .join(task.name())
+                    .join(variant.name())
+                    .join(format!("seed{seed}")),
+                tag: format!("[{task_name} ({}) seed {seed}]", variant.name()),
+                variant,
+                seed,
+            })
+            .collect();
+        train_all(&jobs, &data, &settings, options.train_jobs, log.as_ref())?;
         for &variant in &options.models {
             let mut cell = Cell {
                 task: task.name().into(),
@@ -237,54 +381,9 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                     .join(variant.name())
                     .join(format!("seed{seed}"));
                 let tag = format!("[{task_name} ({}) seed {seed}]", variant.name());
-                if finished(&run, settings.epochs) {
-                    log(&format!("{tag} train: done"));
-                } else {
-                    let resume = run.join(training::LAST_FILE).exists();
-                    log(&format!(
-                        "{tag} train: {} epochs{}",
-                        settings.epochs,
-                        if resume { " (resuming)" } else { "" }
-                    ));
-                    let summary = training::train(
-                        &TrainOptions {
-                            data: data.clone(),
-                            out: run.clone(),
-                            sources: ConfigSources {
-                                file: None,
-                                variant: if resume { None } else { Some(variant) },
-                                epochs: Some(settings.epochs),
-                                set: if resume {
-                                    vec![]
-                                } else {
-                                    vec![
-                                        format!("train.seed={seed}"),
-                                        format!("train.batch_size={}", settings.batch_size),
-                                        format!("train.learning_rate={}", settings.learning_rate),
-                                    ]
-                                },
-                            },
-                            resume,
-                        },
-                        &dpl_model::burn::prelude::Device::default().autodiff(),
-                        |p| {
-                            log(&format!(
-                                "{tag} epoch {}/{}: loss {:.4}{} ({:.1} s)",
-                                p.log.epoch,
-                                p.epochs,
-                                p.log.train.total,
-                                p.log.validation.map_or(String::new(), |v| format!(
-                                    ", validation {:.4}",
-                                    v.total
-                                )),
-                                p.seconds
-                            ));
-                        },
-                    )?;
-                    log(&format!(
-                        "{tag} train: {:.1} frames/s",
-                        summary.frames_per_second
-                    ));
+                if !finished(&run, settings.epochs) {
+                    // The training stage above ended with an error for this run.
+                    return Err(Error::Run(format!("{tag} training did not finish")));
                 }
                 let stem = format!("{}_{}_seed{seed}", task.name(), variant.name());
                 let json = eval_dir.join(format!("{stem}.json"));

@@ -72,6 +72,9 @@ pub struct ReproduceArgs {
     /// Output directory (reused: finished stages are skipped).
     #[arg(long)]
     out: PathBuf,
+    /// Trainings of a task run at the same time (one per model by default).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..))]
+    train_jobs: u16,
 }
 
 /// Prints the aggregate table of a report.
@@ -171,6 +174,7 @@ pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<()> {
         models: args.models,
         seeds: args.seeds,
         out: args.out,
+        train_jobs: args.train_jobs.into(),
         log: Box::new(|line: &str| println!("{line}")),
     })?;
     println!("{summary}");

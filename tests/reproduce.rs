@@ -1,0 +1,98 @@
+//! `dpl reproduce` end to end at the smoke profile: the report and its files, resuming a
+//! finished output directory without redoing any stage, and trainings run side by side
+//! giving the same checkpoints as one after another.
+
+#![allow(clippy::unwrap_used)]
+
+use dpl_model::Variant;
+use dpl_testbed::reproduce::{Profile, ReproduceOptions, reproduce};
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+const MODELS: [Variant; 2] = [Variant::Single, Variant::SensoryUnion];
+
+/// Runs the smoke pipeline into `out`; returns its progress lines.
+fn run(out: &Path, train_jobs: usize) -> Vec<String> {
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    let sink = Arc::clone(&lines);
+    reproduce(&ReproduceOptions {
+        profile: Profile::Smoke,
+        tasks: vec![],
+        models: MODELS.to_vec(),
+        seeds: 1,
+        out: out.to_path_buf(),
+        train_jobs,
+        log: Box::new(move |line: &str| sink.lock().unwrap().push(line.to_string())),
+    })
+    .unwrap();
+    lines.lock().unwrap().clone()
+}
+
+fn checkpoint(out: &Path, model: &str) -> Vec<u8> {
+    std::fs::read(out.join(format!("runs/drawer/{model}/seed0/model.ckpt"))).unwrap()
+}
+
+#[test]
+fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let first = run(&a, 2);
+    assert!(first.iter().any(|l| l.contains("demos: generating 6")));
+
+    let report = std::fs::read_to_string(a.join("report.md")).unwrap();
+    for needle in [
+        "Table II",
+        "Table III",
+        "Table IV",
+        "| (i) |",
+        "| (iii): ours |",
+        "scripted commands replayed at 10 Hz",
+    ] {
+        assert!(
+            report.contains(needle),
+            "report.md lacks `{needle}`:\n{report}"
+        );
+    }
+    assert!(!report.contains("| (ii) |"), "(ii) was not asked for");
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
+    assert_eq!(results["profile"], "smoke");
+    for model in ["i", "iii"] {
+        let eval: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(a.join(format!("eval/drawer_{model}_seed0.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(eval["trials"].as_array().unwrap().len(), 2);
+        assert_eq!(eval["gripper_input"], "predicted");
+        let csv = std::fs::read_to_string(a.join(format!("eval/drawer_{model}_seed0.csv")));
+        assert_eq!(csv.unwrap().lines().count(), 3, "a header and two trials");
+        assert!(
+            a.join(format!("figures/drawer_{model}_seed0_loss.png"))
+                .exists()
+        );
+    }
+
+    // A second run finds every stage done and changes no checkpoint.
+    let before: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(&a, m)).collect();
+    let again = run(&a, 2);
+    assert!(again.iter().any(|l| l.contains("demos: done")), "{again:?}");
+    for tag in ["(i)", "(iii)"] {
+        for stage in ["train: done", "eval: done"] {
+            assert!(
+                again.iter().any(|l| l.contains(tag) && l.contains(stage)),
+                "{tag} {stage}: {again:?}"
+            );
+        }
+    }
+    assert!(!again.iter().any(|l| l.contains("epoch")), "{again:?}");
+    let after: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(&a, m)).collect();
+    assert_eq!(before, after);
+
+    // One training at a time gives the same bytes as two side by side (in the same
+    // directory: a checkpoint records its dataset's path).
+    std::fs::rename(&a, &b).unwrap();
+    run(&a, 1);
+    for (model, bytes) in ["i", "iii"].iter().zip(&before) {
+        assert!(&checkpoint(&a, model) == bytes, "model ({model}) differs");
+    }
+}
