@@ -40,6 +40,10 @@ pub struct EvalOptions {
     pub gripper_input: GripperInput,
     /// Placements spread: 1 = the training square.
     pub range_scale: f64,
+    /// The scripted demonstrator's references computed beforehand ([`references`]), for
+    /// evaluating several models at the same placements; computed here when absent or
+    /// made for other placements, control rate or interpolation.
+    pub references: Option<std::sync::Arc<References>>,
 }
 
 impl Default for EvalOptions {
@@ -55,6 +59,7 @@ impl Default for EvalOptions {
             interpolation: Interpolation::default(),
             gripper_input: GripperInput::default(),
             range_scale: 1.0,
+            references: None,
         }
     }
 }
@@ -158,14 +163,7 @@ pub fn evaluate(
     let placements =
         task.placements()?
             .evaluation(options.trials, options.seed, options.range_scale);
-    let seeds: Vec<u64> = (0..options.trials)
-        .map(|i| {
-            options
-                .seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add(i as u64 + 1)
-        })
-        .collect();
+    let seeds = trial_seeds(options);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads.unwrap_or(0))
         .build()
@@ -225,22 +223,16 @@ pub fn evaluate(
     trials.sort_by_key(|t| t.index);
     // The scripted demonstrator at the same placements: the jerk reference, and its
     // commands replayed at the model rate through the same closed loop.
-    let demos: Vec<Option<DemoReference>> = pool.install(|| {
-        (0..options.trials)
-            .into_par_iter()
-            .map(|i| {
-                demo_reference(
-                    task_ref,
-                    &placements[i],
-                    i,
-                    seeds[i],
-                    control_dt,
-                    options.interpolation,
-                )
-            })
-            .collect()
-    });
-    for (t, demo) in trials.iter_mut().zip(&demos) {
+    let key = ReferenceKey::new(task.name(), options, control_dt);
+    let computed;
+    let demos: &[Option<DemoReference>] = match &options.references {
+        Some(r) if r.key == key && r.demos.len() >= options.trials => &r.demos[..options.trials],
+        _ => {
+            computed = reference_set(task_ref, &placements, &seeds, control_dt, options, &pool);
+            &computed
+        }
+    };
+    for (t, demo) in trials.iter_mut().zip(demos) {
         if let Some(d) = demo
             && !t.joints.is_empty()
         {
@@ -334,6 +326,7 @@ fn failure_counts<'a>(trials: impl IntoIterator<Item = &'a Trial>) -> BTreeMap<S
 }
 
 /// The scripted demonstration at one evaluation placement.
+#[derive(Debug, Clone)]
 struct DemoReference {
     /// TCP jerk sum of the demonstration at the sensor rate (m²/s⁶).
     jerk: f64,
@@ -343,6 +336,104 @@ struct DemoReference {
     dt: f64,
     /// The demonstration's commands replayed through the closed loop at the model rate.
     replay: Trial,
+}
+
+/// What a set of demonstrator references was computed for.
+#[derive(Debug, Clone, PartialEq)]
+struct ReferenceKey {
+    task: String,
+    seed: u64,
+    range_scale: u64,
+    control_dt: u64,
+    interpolation: Interpolation,
+}
+
+impl ReferenceKey {
+    fn new(task: &str, options: &EvalOptions, control_dt: f64) -> Self {
+        Self {
+            task: task.to_string(),
+            seed: options.seed,
+            range_scale: options.range_scale.to_bits(),
+            control_dt: control_dt.to_bits(),
+            interpolation: options.interpolation,
+        }
+    }
+}
+
+/// The scripted demonstrator at a seed's first evaluation placements — its jerk and its
+/// commands replayed at the model rate — which every model evaluated there shares.
+#[derive(Debug, Clone)]
+pub struct References {
+    key: ReferenceKey,
+    demos: Vec<Option<DemoReference>>,
+}
+
+/// Computes the references of [`evaluate`] with `options` (its task, trials, seed, spread,
+/// interpolation and threads) at `control_hz`, to pass in [`EvalOptions::references`].
+pub fn references(
+    task_name: &str,
+    options: &EvalOptions,
+    control_hz: f64,
+) -> Result<References, Error> {
+    let task = dpl_tasks::task(task_name)?;
+    let placements =
+        task.placements()?
+            .evaluation(options.trials, options.seed, options.range_scale);
+    let seeds = trial_seeds(options);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
+    let control_dt = 1.0 / control_hz.max(1e-9);
+    Ok(References {
+        key: ReferenceKey::new(task.name(), options, control_dt),
+        demos: reference_set(
+            task.as_ref(),
+            &placements,
+            &seeds,
+            control_dt,
+            options,
+            &pool,
+        ),
+    })
+}
+
+/// The scene seed of each trial.
+fn trial_seeds(options: &EvalOptions) -> Vec<u64> {
+    (0..options.trials)
+        .map(|i| {
+            options
+                .seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add(i as u64 + 1)
+        })
+        .collect()
+}
+
+/// [`demo_reference`] at every placement, in parallel.
+fn reference_set(
+    task: &dyn Task,
+    placements: &[dpl_tasks::Placement],
+    seeds: &[u64],
+    control_dt: f64,
+    options: &EvalOptions,
+    pool: &rayon::ThreadPool,
+) -> Vec<Option<DemoReference>> {
+    pool.install(|| {
+        (0..options.trials)
+            .into_par_iter()
+            .map(|i| {
+                demo_reference(
+                    task,
+                    &placements[i],
+                    i,
+                    seeds[i],
+                    control_dt,
+                    options.interpolation,
+                )
+            })
+            .collect()
+    })
 }
 
 /// Runs the scripted demonstration at `placement` and replays its commands, sampled at

@@ -362,6 +362,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
             })
             .collect();
         train_all(&jobs, &data, &settings, options.train_jobs, log.as_ref())?;
+        let mut references: Vec<Option<std::sync::Arc<crate::eval::References>>> =
+            vec![None; options.seeds];
         for &variant in &options.models {
             let mut cell = Cell {
                 task: task.name().into(),
@@ -402,15 +404,31 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                     if first {
                         std::fs::create_dir_all(&gif).map_err(io(&gif))?;
                     }
+                    let placements = EvalOptions {
+                        trials: settings.trials,
+                        seed: 1000 + seed as u64,
+                        ..EvalOptions::default()
+                    };
+                    // Every model of the task meets the same demonstrator references.
+                    let shared = match &references[seed] {
+                        Some(r) => std::sync::Arc::clone(r),
+                        None => {
+                            let r = std::sync::Arc::new(crate::eval::references(
+                                task.name(),
+                                &placements,
+                                ckpt.meta.task.control_hz,
+                            )?);
+                            references[seed] = Some(std::sync::Arc::clone(&r));
+                            r
+                        }
+                    };
                     let r = evaluate(
                         &ckpt,
                         task.name(),
                         &EvalOptions {
-                            trials: settings.trials,
-                            seed: 1000 + seed as u64,
                             pca_dir: first.then(|| figures.clone()),
-                            gif_dir: None,
-                            ..EvalOptions::default()
+                            references: Some(std::sync::Arc::clone(&shared)),
+                            ..placements.clone()
                         },
                     )?;
                     std::fs::write(
@@ -438,9 +456,9 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                             task.name(),
                             &EvalOptions {
                                 trials: 1,
-                                seed: 1000 + seed as u64,
                                 gif_dir: Some(gif),
-                                ..EvalOptions::default()
+                                references: Some(shared),
+                                ..placements
                             },
                         )?;
                     }

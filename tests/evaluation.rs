@@ -146,6 +146,51 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
     check_shape(&ours, 2);
     assert_eq!(ours.pca.len(), 5, "(iii): four sensory cells and the union");
     assert!(tmp.path().join("pca_iii_union.png").exists());
+    // References computed beforehand (shared by the models of `dpl reproduce`) give the
+    // same report; references for other placements are not used.
+    let shared = std::sync::Arc::new(
+        dpl_testbed::eval::references(TASK, &options, trained.meta.task.control_hz).unwrap(),
+    );
+    let with_shared = evaluate(
+        &trained,
+        TASK,
+        &EvalOptions {
+            references: Some(std::sync::Arc::clone(&shared)),
+            pca_dir: None,
+            ..options.clone()
+        },
+    )
+    .unwrap();
+    let elsewhere = EvalOptions {
+        seed: 6,
+        pca_dir: None,
+        ..options.clone()
+    };
+    let mismatched = evaluate(
+        &trained,
+        TASK,
+        &EvalOptions {
+            references: Some(shared),
+            ..elsewhere.clone()
+        },
+    )
+    .unwrap();
+    let fresh = evaluate(&trained, TASK, &elsewhere).unwrap();
+    for (a, b) in [(&ours, &with_shared), (&fresh, &mismatched)] {
+        for (x, y) in [
+            (a.demo_jerk.mean, b.demo_jerk.mean),
+            (a.replay.jerk.mean, b.replay.jerk.mean),
+            (a.replay.success_rate, b.replay.success_rate),
+            (a.tracking_error.mean, b.tracking_error.mean),
+            (a.jerk.mean, b.jerk.mean),
+        ] {
+            assert_eq!(x.to_bits(), y.to_bits());
+        }
+    }
+    assert_ne!(
+        fresh.demo_jerk.mean.to_bits(),
+        ours.demo_jerk.mean.to_bits()
+    );
     let baseline = evaluate(&untrained(&data, tmp.path()), TASK, &options).unwrap();
     check_shape(&baseline, 2);
     eprintln!(

@@ -154,6 +154,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             interpolation: args.interpolation,
             gripper_input: args.gripper_input,
             range_scale: 1.0,
+            references: None,
         },
     )?;
     print_report(&report);
