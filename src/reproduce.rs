@@ -13,7 +13,7 @@
 //! ```
 
 use crate::Error;
-use crate::eval::{EvalOptions, EvalReport, evaluate, trials_csv};
+use crate::eval::{EvalOptions, EvalReport, References, evaluate, trials_csv};
 use crate::metrics::mean_std;
 use crate::training::{self, ConfigSources, MODEL_FILE, TrainOptions, load_run};
 use dpl_model::{Checkpoint, Variant};
@@ -362,8 +362,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
             })
             .collect();
         train_all(&jobs, &data, &settings, options.train_jobs, log.as_ref())?;
-        let mut references: Vec<Option<std::sync::Arc<crate::eval::References>>> =
-            vec![None; options.seeds];
+        let mut references: std::collections::BTreeMap<usize, std::sync::Arc<References>> =
+            Default::default();
         for &variant in &options.models {
             let mut cell = Cell {
                 task: task.name().into(),
@@ -410,7 +410,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                         ..EvalOptions::default()
                     };
                     // Every model of the task meets the same demonstrator references.
-                    let shared = match &references[seed] {
+                    let shared = match references.get(&seed) {
                         Some(r) => std::sync::Arc::clone(r),
                         None => {
                             let r = std::sync::Arc::new(crate::eval::references(
@@ -418,7 +418,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                                 &placements,
                                 ckpt.meta.task.control_hz,
                             )?);
-                            references[seed] = Some(std::sync::Arc::clone(&r));
+                            references.insert(seed, std::sync::Arc::clone(&r));
                             r
                         }
                     };
