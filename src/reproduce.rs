@@ -104,10 +104,12 @@ pub struct ReproduceOptions {
     pub seeds: usize,
     /// Output directory.
     pub out: PathBuf,
-    /// Trainings run at the same time (at least 1). The recurrent part of a 32-px model
-    /// does not keep two cores busy, so three at once finish sooner than one after another.
+    /// Workers (at least 1), each taking a training before an evaluation. One 32-px
+    /// training does not keep two cores busy (its recurrent part is sequential), so two at
+    /// once finish sooner than one after another, and the first models are evaluated
+    /// while the last trains.
     pub train_jobs: usize,
-    /// Progress lines (called from the training threads too).
+    /// Progress lines (called from the workers' threads).
     pub log: Box<dyn Fn(&str) + Send + Sync>,
 }
 
@@ -187,7 +189,7 @@ fn finished(run: &Path, epochs: usize) -> bool {
         && run.join(MODEL_FILE).exists()
 }
 
-/// One training run of the pipeline.
+/// One training run of the pipeline and its evaluation.
 struct TrainJob {
     variant: Variant,
     seed: usize,
@@ -195,64 +197,224 @@ struct TrainJob {
     tag: String,
 }
 
-/// Trains every unfinished run of `jobs`, at most `parallel` at a time; each run is
-/// deterministic whatever else runs beside it. The first error is returned after every
-/// started run has ended.
-fn train_all(
+/// Where a task's jobs read and write.
+struct TaskContext<'a> {
+    task: &'a str,
+    data: PathBuf,
+    figures: PathBuf,
+    eval_dir: PathBuf,
+    settings: ProfileSettings,
+    log: &'a (dyn Fn(&str) + Send + Sync),
+    /// The demonstrator references per seed, computed by the first evaluation there.
+    references: std::sync::Mutex<std::collections::BTreeMap<usize, std::sync::Arc<References>>>,
+}
+
+/// What the workers share: trainings not yet started, evaluations ready to run, and the
+/// reports (in job order).
+struct Queue {
+    train: std::collections::VecDeque<usize>,
+    eval: std::collections::VecDeque<usize>,
+    training: usize,
+    reports: Vec<Option<Result<EvalReport, Error>>>,
+}
+
+/// Trains every unfinished run of `jobs` and evaluates every run, on `parallel` workers
+/// that take a training before an evaluation: on two cores two trainings keep both busy,
+/// and the first runs are evaluated while the last trains. Each run is deterministic
+/// whatever runs beside it. Returns the reports in job order; the first error after every
+/// started job has ended.
+fn run_jobs(
     jobs: &[TrainJob],
-    data: &Path,
-    settings: &ProfileSettings,
+    ctx: &TaskContext<'_>,
     parallel: usize,
-    log: &(dyn Fn(&str) + Send + Sync),
-) -> Result<(), Error> {
-    let pending: Vec<&TrainJob> = jobs
-        .iter()
-        .filter(|job| {
-            let done = finished(&job.run, settings.epochs);
-            if done {
-                log(&format!("{} train: done", job.tag));
-            }
-            !done
-        })
-        .collect();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let workers = parallel.clamp(1, pending.len().max(1));
-    let errors: Vec<Error> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..workers)
-            .map(|_| {
-                scope.spawn(|| {
-                    let mut errors = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(job) = pending.get(i) else { break };
-                        if let Err(e) = train_one(job, data, settings, log) {
-                            log(&format!("{} train: failed: {e}", job.tag));
-                            errors.push(e);
-                        }
+) -> Result<Vec<EvalReport>, Error> {
+    let mut queue = Queue {
+        train: Default::default(),
+        eval: Default::default(),
+        training: 0,
+        reports: (0..jobs.len()).map(|_| None).collect(),
+    };
+    for (i, job) in jobs.iter().enumerate() {
+        if finished(&job.run, ctx.settings.epochs) {
+            (ctx.log)(&format!("{} train: done", job.tag));
+            queue.eval.push_back(i);
+        } else {
+            queue.train.push_back(i);
+        }
+    }
+    let queue = std::sync::Mutex::new(queue);
+    let ready = std::sync::Condvar::new();
+    let lock = || {
+        queue
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    };
+    let worker = || {
+        loop {
+            let mut q = lock();
+            let (i, train) = loop {
+                if let Some(i) = q.train.pop_front() {
+                    q.training += 1;
+                    break (i, true);
+                }
+                if let Some(i) = q.eval.pop_front() {
+                    break (i, false);
+                }
+                if q.training == 0 {
+                    return;
+                }
+                q = ready
+                    .wait(q)
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+            };
+            drop(q);
+            let job = &jobs[i];
+            if train {
+                let result = train_one(job, ctx);
+                let mut q = lock();
+                q.training -= 1;
+                match result {
+                    Ok(()) => q.eval.push_back(i),
+                    Err(e) => {
+                        (ctx.log)(&format!("{} train: failed: {e}", job.tag));
+                        q.reports[i] = Some(Err(e));
                     }
-                    errors
-                })
-            })
+                }
+                ready.notify_all();
+            } else {
+                let result = eval_one(job, ctx);
+                if let Err(e) = &result {
+                    (ctx.log)(&format!("{} eval: failed: {e}", job.tag));
+                }
+                lock().reports[i] = Some(result);
+            }
+        }
+    };
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..parallel.clamp(1, jobs.len().max(1)))
+            .map(|_| scope.spawn(worker))
             .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| vec![Error::Run("a training thread panicked".into())])
-            })
-            .collect()
+        for h in handles {
+            if h.join().is_err() {
+                lock()
+                    .reports
+                    .push(Some(Err(Error::Run("a reproduce worker panicked".into()))));
+            }
+        }
     });
-    errors.into_iter().next().map_or(Ok(()), Err)
+    let reports = queue
+        .into_inner()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .reports;
+    let mut out = Vec::with_capacity(jobs.len());
+    for (job, r) in jobs.iter().zip(reports) {
+        match r {
+            Some(Ok(r)) => out.push(r),
+            Some(Err(e)) => return Err(e),
+            None => return Err(Error::Run(format!("{} did not finish", job.tag))),
+        }
+    }
+    Ok(out)
+}
+
+/// The evaluation report of a finished run: read back from `eval/`, or evaluated (and the
+/// first seed's figures drawn).
+fn eval_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<EvalReport, Error> {
+    let (tag, run, seed, log) = (&job.tag, &job.run, job.seed, ctx.log);
+    let stem = format!("{}_{}_seed{seed}", ctx.task, job.variant.name());
+    let json = ctx.eval_dir.join(format!("{stem}.json"));
+    if let Some(r) = std::fs::read_to_string(&json)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| cached_report(&v))
+    {
+        log(&format!("{tag} eval: done"));
+        return Ok(r);
+    }
+    log(&format!("{tag} eval: {} trials", ctx.settings.trials));
+    let ckpt = load_run(run)?;
+    let first = seed == 0;
+    let gif = ctx.figures.join(format!("{stem}_trials"));
+    if first {
+        std::fs::create_dir_all(&gif).map_err(io(&gif))?;
+    }
+    let placements = EvalOptions {
+        trials: ctx.settings.trials,
+        seed: 1000 + seed as u64,
+        ..EvalOptions::default()
+    };
+    // Every model of the task meets the same demonstrator references.
+    let shared = {
+        let mut map = ctx
+            .references
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        match map.get(&seed) {
+            Some(r) => std::sync::Arc::clone(r),
+            None => {
+                let r = std::sync::Arc::new(crate::eval::references(
+                    ctx.task,
+                    &placements,
+                    ckpt.meta.task.control_hz,
+                )?);
+                map.insert(seed, std::sync::Arc::clone(&r));
+                r
+            }
+        }
+    };
+    let r = evaluate(
+        &ckpt,
+        ctx.task,
+        &EvalOptions {
+            pca_dir: first.then(|| ctx.figures.clone()),
+            references: Some(std::sync::Arc::clone(&shared)),
+            ..placements.clone()
+        },
+    )?;
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&r).map_err(|e| Error::Run(e.to_string()))?,
+    )
+    .map_err(io(&json))?;
+    let csv = ctx.eval_dir.join(format!("{stem}.csv"));
+    std::fs::write(&csv, trials_csv(&r)).map_err(io(&csv))?;
+    if first {
+        // Figures: loss curve, open-loop predictions, one attention GIF.
+        let _ = std::fs::copy(
+            run.join("loss.png"),
+            ctx.figures.join(format!("{stem}_loss.png")),
+        );
+        crate::predict::predict(
+            &ckpt,
+            &ctx.data,
+            dpl_tasks::Split::Validation,
+            1,
+            &ctx.figures.join(format!("{stem}_predictions")),
+        )?;
+        evaluate(
+            &ckpt,
+            ctx.task,
+            &EvalOptions {
+                trials: 1,
+                gif_dir: Some(gif),
+                references: Some(shared),
+                ..placements
+            },
+        )?;
+    }
+    log(&format!(
+        "{tag} eval: success {:.1}%, jerk {:.1}, attention {:.3}",
+        100.0 * r.success_rate,
+        r.jerk.mean,
+        r.attention_rate.mean
+    ));
+    Ok(r)
 }
 
 /// Trains (or resumes) one run to the profile's epochs.
-fn train_one(
-    job: &TrainJob,
-    data: &Path,
-    settings: &ProfileSettings,
-    log: &(dyn Fn(&str) + Send + Sync),
-) -> Result<(), Error> {
+fn train_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<(), Error> {
     let (tag, run, seed) = (&job.tag, &job.run, job.seed);
+    let (data, settings, log) = (&ctx.data, &ctx.settings, ctx.log);
     let resume = run.join(training::LAST_FILE).exists();
     log(&format!(
         "{tag} train: {} epochs{}",
@@ -261,7 +423,7 @@ fn train_one(
     ));
     let summary = training::train(
         &TrainOptions {
-            data: data.to_path_buf(),
+            data: data.clone(),
             out: run.clone(),
             sources: ConfigSources {
                 file: None,
@@ -361,9 +523,16 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                 seed,
             })
             .collect();
-        train_all(&jobs, &data, &settings, options.train_jobs, log.as_ref())?;
-        let mut references: std::collections::BTreeMap<usize, std::sync::Arc<References>> =
-            Default::default();
+        let ctx = TaskContext {
+            task: task.name(),
+            data,
+            figures: figures.clone(),
+            eval_dir: eval_dir.clone(),
+            settings,
+            log: log.as_ref(),
+            references: Default::default(),
+        };
+        let mut reports = run_jobs(&jobs, &ctx, options.train_jobs)?.into_iter();
         for &variant in &options.models {
             let mut cell = Cell {
                 task: task.name().into(),
@@ -376,100 +545,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                 replay_jerk: f64::NAN,
                 epochs: 0,
             };
-            for seed in 0..options.seeds {
-                let run = out
-                    .join("runs")
-                    .join(task.name())
-                    .join(variant.name())
-                    .join(format!("seed{seed}"));
-                let tag = format!("[{task_name} ({}) seed {seed}]", variant.name());
-                if !finished(&run, settings.epochs) {
-                    // The training stage above ended with an error for this run.
-                    return Err(Error::Run(format!("{tag} training did not finish")));
-                }
-                let stem = format!("{}_{}_seed{seed}", task.name(), variant.name());
-                let json = eval_dir.join(format!("{stem}.json"));
-                let report: EvalReport = if let Some(r) = std::fs::read_to_string(&json)
-                    .ok()
-                    .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-                    .and_then(|v| cached_report(&v))
-                {
-                    log(&format!("{tag} eval: done"));
-                    r
-                } else {
-                    log(&format!("{tag} eval: {} trials", settings.trials));
-                    let ckpt = load_run(&run)?;
-                    let first = seed == 0;
-                    let gif = figures.join(format!("{stem}_trials"));
-                    if first {
-                        std::fs::create_dir_all(&gif).map_err(io(&gif))?;
-                    }
-                    let placements = EvalOptions {
-                        trials: settings.trials,
-                        seed: 1000 + seed as u64,
-                        ..EvalOptions::default()
-                    };
-                    // Every model of the task meets the same demonstrator references.
-                    let shared = match references.get(&seed) {
-                        Some(r) => std::sync::Arc::clone(r),
-                        None => {
-                            let r = std::sync::Arc::new(crate::eval::references(
-                                task.name(),
-                                &placements,
-                                ckpt.meta.task.control_hz,
-                            )?);
-                            references.insert(seed, std::sync::Arc::clone(&r));
-                            r
-                        }
-                    };
-                    let r = evaluate(
-                        &ckpt,
-                        task.name(),
-                        &EvalOptions {
-                            pca_dir: first.then(|| figures.clone()),
-                            references: Some(std::sync::Arc::clone(&shared)),
-                            ..placements.clone()
-                        },
-                    )?;
-                    std::fs::write(
-                        &json,
-                        serde_json::to_string_pretty(&r).map_err(|e| Error::Run(e.to_string()))?,
-                    )
-                    .map_err(io(&json))?;
-                    let csv = eval_dir.join(format!("{stem}.csv"));
-                    std::fs::write(&csv, trials_csv(&r)).map_err(io(&csv))?;
-                    if first {
-                        // Figures: loss curve, open-loop predictions, one attention GIF.
-                        let _ = std::fs::copy(
-                            run.join("loss.png"),
-                            figures.join(format!("{stem}_loss.png")),
-                        );
-                        crate::predict::predict(
-                            &ckpt,
-                            &data,
-                            dpl_tasks::Split::Validation,
-                            1,
-                            &figures.join(format!("{stem}_predictions")),
-                        )?;
-                        evaluate(
-                            &ckpt,
-                            task.name(),
-                            &EvalOptions {
-                                trials: 1,
-                                gif_dir: Some(gif),
-                                references: Some(shared),
-                                ..placements
-                            },
-                        )?;
-                    }
-                    log(&format!(
-                        "{tag} eval: success {:.1}%, jerk {:.1}, attention {:.3}",
-                        100.0 * r.success_rate,
-                        r.jerk.mean,
-                        r.attention_rate.mean
-                    ));
-                    r
-                };
+            // Jobs are in model order, then seed order.
+            for report in reports.by_ref().take(options.seeds) {
                 cell.success.push(100.0 * report.success_rate);
                 cell.jerk.push(report.jerk.mean);
                 cell.attention.push(report.attention_rate.mean);

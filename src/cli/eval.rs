@@ -72,8 +72,9 @@ pub struct ReproduceArgs {
     /// Output directory (reused: finished stages are skipped).
     #[arg(long)]
     out: PathBuf,
-    /// Trainings of a task run at the same time (one per model by default).
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..))]
+    /// Workers per task, each taking a training before an evaluation (2: two trainings
+    /// keep two cores busy, and the first models are evaluated while the last trains).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..))]
     train_jobs: u16,
 }
 
