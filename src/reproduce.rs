@@ -104,10 +104,10 @@ pub struct ReproduceOptions {
     pub seeds: usize,
     /// Output directory.
     pub out: PathBuf,
-    /// Workers (at least 1), each taking a training before an evaluation. One 32-px
-    /// training does not keep two cores busy (its recurrent part is sequential), so two at
-    /// once finish sooner than one after another, and the first models are evaluated
-    /// while the last trains.
+    /// Workers (at least 1), each with its own thread pool, each taking a training before
+    /// an evaluation. One 32-px training does not keep two cores busy (its recurrent part
+    /// is sequential), so trainings side by side finish sooner than one after another, and
+    /// with fewer workers than runs the first models are evaluated while the last trains.
     pub train_jobs: usize,
     /// Progress lines (called from the workers' threads).
     pub log: Box<dyn Fn(&str) + Send + Sync>,
@@ -219,8 +219,7 @@ struct Queue {
 }
 
 /// Trains every unfinished run of `jobs` and evaluates every run, on `parallel` workers
-/// that take a training before an evaluation: on two cores two trainings keep both busy,
-/// and the first runs are evaluated while the last trains. Each run is deterministic
+/// that take a training before an evaluation. Each run is deterministic
 /// whatever runs beside it. Returns the reports in job order; the first error after every
 /// started job has ended.
 fn run_jobs(
@@ -250,6 +249,20 @@ fn run_jobs(
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     };
     let worker = || {
+        // Each worker's own thread pool: in the shared global pool two trainings wait on
+        // each other's parallel sections (10 s per epoch each on two cores, against 8 s
+        // with a pool apiece).
+        let pool = match rayon::ThreadPoolBuilder::new().build() {
+            Ok(pool) => pool,
+            Err(e) => {
+                let mut q = lock();
+                while let Some(i) = q.train.pop_front() {
+                    q.reports[i] = Some(Err(Error::Run(format!("thread pool: {e}"))));
+                }
+                ready.notify_all();
+                return;
+            }
+        };
         loop {
             let mut q = lock();
             let (i, train) = loop {
@@ -270,7 +283,7 @@ fn run_jobs(
             drop(q);
             let job = &jobs[i];
             if train {
-                let result = train_one(job, ctx);
+                let result = pool.install(|| train_one(job, ctx));
                 let mut q = lock();
                 q.training -= 1;
                 match result {
@@ -282,7 +295,7 @@ fn run_jobs(
                 }
                 ready.notify_all();
             } else {
-                let result = eval_one(job, ctx);
+                let result = pool.install(|| eval_one(job, ctx));
                 if let Err(e) = &result {
                     (ctx.log)(&format!("{} eval: failed: {e}", job.tag));
                 }

@@ -72,9 +72,10 @@ pub struct ReproduceArgs {
     /// Output directory (reused: finished stages are skipped).
     #[arg(long)]
     out: PathBuf,
-    /// Workers per task, each taking a training before an evaluation (2: two trainings
-    /// keep two cores busy, and the first models are evaluated while the last trains).
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..))]
+    /// Workers per task, each with its own thread pool, each taking a training before an
+    /// evaluation (3: a 32-px training keeps ~1.6 of two cores busy, so the three models
+    /// train side by side, then are evaluated side by side).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..))]
     train_jobs: u16,
 }
 
