@@ -160,14 +160,7 @@ pub fn evaluate(
     if options.trials == 0 {
         return Err(Error::Run("--trials must be at least 1".into()));
     }
-    let placements =
-        task.placements()?
-            .evaluation(options.trials, options.seed, options.range_scale);
-    let seeds = trial_seeds(options);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
+    let (placements, seeds, pool) = trial_setup(task.as_ref(), options)?;
     let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
     let started = std::time::Instant::now();
     let device = dpl_model::burn::prelude::Device::default();
@@ -376,14 +369,7 @@ pub fn references(
     control_hz: f64,
 ) -> Result<References, Error> {
     let task = dpl_tasks::task(task_name)?;
-    let placements =
-        task.placements()?
-            .evaluation(options.trials, options.seed, options.range_scale);
-    let seeds = trial_seeds(options);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
+    let (placements, seeds, pool) = trial_setup(task.as_ref(), options)?;
     let control_dt = 1.0 / control_hz.max(1e-9);
     Ok(References {
         key: ReferenceKey::new(task.name(), options, control_dt),
@@ -398,16 +384,27 @@ pub fn references(
     })
 }
 
-/// The scene seed of each trial.
-fn trial_seeds(options: &EvalOptions) -> Vec<u64> {
-    (0..options.trials)
+/// The trials' placements and scene seeds, and the thread pool they run on.
+fn trial_setup(
+    task: &dyn Task,
+    options: &EvalOptions,
+) -> Result<(Vec<dpl_tasks::Placement>, Vec<u64>, rayon::ThreadPool), Error> {
+    let placements =
+        task.placements()?
+            .evaluation(options.trials, options.seed, options.range_scale);
+    let seeds = (0..options.trials)
         .map(|i| {
             options
                 .seed
                 .wrapping_mul(1_000_003)
                 .wrapping_add(i as u64 + 1)
         })
-        .collect()
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
+    Ok((placements, seeds, pool))
 }
 
 /// [`demo_reference`] at every placement, in parallel.
