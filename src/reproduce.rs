@@ -248,71 +248,55 @@ fn run_jobs(
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     };
-    let worker = || {
-        // Each worker's own thread pool: in the shared global pool two trainings wait on
-        // each other's parallel sections (10 s per epoch each on two cores, against 8 s
-        // with a pool apiece).
-        let pool = match rayon::ThreadPoolBuilder::new().build() {
-            Ok(pool) => pool,
-            Err(e) => {
-                let mut q = lock();
-                while let Some(i) = q.train.pop_front() {
-                    q.reports[i] = Some(Err(Error::Run(format!("thread pool: {e}"))));
-                }
-                ready.notify_all();
+    // Each worker's own thread pool: in the shared global pool two trainings wait on each
+    // other's parallel sections (10 s per epoch each on two cores, against 8 s with a pool
+    // apiece).
+    let pools = (0..parallel.clamp(1, jobs.len().max(1)))
+        .map(|_| rayon::ThreadPoolBuilder::new().build())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
+    let worker = |pool: &rayon::ThreadPool| loop {
+        let mut q = lock();
+        let (i, train) = loop {
+            if let Some(i) = q.train.pop_front() {
+                q.training += 1;
+                break (i, true);
+            }
+            if let Some(i) = q.eval.pop_front() {
+                break (i, false);
+            }
+            if q.training == 0 {
                 return;
             }
+            q = ready
+                .wait(q)
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
         };
-        loop {
+        drop(q);
+        let job = &jobs[i];
+        if train {
+            let result = unpanicked(job, || pool.install(|| train_one(job, ctx)));
             let mut q = lock();
-            let (i, train) = loop {
-                if let Some(i) = q.train.pop_front() {
-                    q.training += 1;
-                    break (i, true);
+            q.training -= 1;
+            match result {
+                Ok(()) => q.eval.push_back(i),
+                Err(e) => {
+                    (ctx.log)(&format!("{} train: failed: {e}", job.tag));
+                    q.reports[i] = Some(Err(e));
                 }
-                if let Some(i) = q.eval.pop_front() {
-                    break (i, false);
-                }
-                if q.training == 0 {
-                    return;
-                }
-                q = ready
-                    .wait(q)
-                    .unwrap_or_else(std::sync::PoisonError::into_inner);
-            };
-            drop(q);
-            let job = &jobs[i];
-            if train {
-                let result = pool.install(|| train_one(job, ctx));
-                let mut q = lock();
-                q.training -= 1;
-                match result {
-                    Ok(()) => q.eval.push_back(i),
-                    Err(e) => {
-                        (ctx.log)(&format!("{} train: failed: {e}", job.tag));
-                        q.reports[i] = Some(Err(e));
-                    }
-                }
-                ready.notify_all();
-            } else {
-                let result = pool.install(|| eval_one(job, ctx));
-                if let Err(e) = &result {
-                    (ctx.log)(&format!("{} eval: failed: {e}", job.tag));
-                }
-                lock().reports[i] = Some(result);
             }
+            ready.notify_all();
+        } else {
+            let result = unpanicked(job, || pool.install(|| eval_one(job, ctx)));
+            if let Err(e) = &result {
+                (ctx.log)(&format!("{} eval: failed: {e}", job.tag));
+            }
+            lock().reports[i] = Some(result);
         }
     };
     std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..parallel.clamp(1, jobs.len().max(1)))
-            .map(|_| scope.spawn(worker))
-            .collect();
-        for h in handles {
-            if h.join().is_err() {
-                lock()
-                    .reports
-                    .push(Some(Err(Error::Run("a reproduce worker panicked".into()))));
-            }
+        for pool in &pools {
+            scope.spawn(move || worker(pool));
         }
     });
     let reports = queue
@@ -328,6 +312,13 @@ fn run_jobs(
         }
     }
     Ok(out)
+}
+
+/// `f`'s result, or an error naming the job if it panicked: a worker always reports back,
+/// so the others never wait for a training that will not end.
+fn unpanicked<T>(job: &TrainJob, f: impl FnOnce() -> Result<T, Error>) -> Result<T, Error> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|_| Err(Error::Run(format!("{} panicked", job.tag))))
 }
 
 /// The evaluation report of a finished run: read back from `eval/`, or evaluated (and the
