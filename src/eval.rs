@@ -119,6 +119,10 @@ pub struct EvalReport {
     pub gripper_input: GripperInput,
     /// Every trial.
     pub trials: Vec<Trial>,
+    /// Trials evaluated.
+    pub trial_count: usize,
+    /// Trials that succeeded.
+    pub successes: usize,
     /// Successes / trials.
     pub success_rate: f64,
     /// TCP jerk sum (m²/s⁶) over trials.
@@ -286,6 +290,8 @@ pub fn evaluate(
         seed: options.seed,
         interpolation: options.interpolation,
         gripper_input: options.gripper_input,
+        trial_count: trials.len(),
+        successes,
         success_rate: successes as f64 / trials.len() as f64,
         jerk: Stat::of(&finite(&trials, |t| t.jerk)),
         attention_rate: Stat::of(&finite(&trials, |t| t.attention_rate)),

@@ -52,6 +52,28 @@ pub fn attention_rate(steps: &[Vec<[f32; 2]>], dt: f64) -> f64 {
     if n == 0 { 0.0 } else { sum / n as f64 }
 }
 
+/// The Wilson score interval at 95 % (z = 1.96) of a success rate: `successes` out of
+/// `trials` Bernoulli trials → (low, high) in [0, 1]; (0, 1) for no trials. Unlike the
+/// normal approximation it stays inside [0, 1] and is not empty at 0 or all successes:
+/// 0 of 36 gives (0, 0.096), 18 of 36 gives (0.345, 0.655).
+///
+/// ```
+/// let (lo, hi) = dpl_testbed::metrics::wilson_interval(5, 10);
+/// assert!((lo - 0.2366).abs() < 1e-4 && (hi - 0.7634).abs() < 1e-4);
+/// ```
+pub fn wilson_interval(successes: usize, trials: usize) -> (f64, f64) {
+    if trials == 0 {
+        return (0.0, 1.0);
+    }
+    let z: f64 = 1.959_964;
+    let n = trials as f64;
+    let p = successes.min(trials) as f64 / n;
+    let z2 = z * z;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
 /// Mean and (population) standard deviation; (NaN, NaN) for no values.
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
     if values.is_empty() {
@@ -131,6 +153,27 @@ pub fn pca3(states: &[Vec<f32>]) -> (Vec<Vec<f64>>, Vec<f64>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wilson_interval_matches_known_values_and_stays_in_the_unit_interval() {
+        let close = |(a, b): (f64, f64), (c, d): (f64, f64)| {
+            assert!(
+                (a - c).abs() < 1e-3 && (b - d).abs() < 1e-3,
+                "{a}, {b} vs {c}, {d}"
+            );
+        };
+        // Reference values: Wilson (1927) score interval, z = 1.96.
+        close(wilson_interval(0, 10), (0.0, 0.2775));
+        close(wilson_interval(10, 10), (0.7225, 1.0));
+        close(wilson_interval(5, 10), (0.2366, 0.7634));
+        close(wilson_interval(0, 36), (0.0, 0.0964));
+        close(wilson_interval(18, 36), (0.3449, 0.6551));
+        assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
+        // More trials, narrower interval around the same rate.
+        let (a, b) = wilson_interval(9, 36);
+        let (c, d) = wilson_interval(90, 360);
+        assert!(c > a && d < b && c < 0.25 && d > 0.25);
+    }
 
     #[test]
     fn a_cubic_has_constant_jerk() {

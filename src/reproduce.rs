@@ -14,7 +14,7 @@
 
 use crate::Error;
 use crate::eval::{EvalOptions, EvalReport, References, evaluate, trials_csv};
-use crate::metrics::mean_std;
+use crate::metrics::{mean_std, wilson_interval};
 use crate::training::{self, ConfigSources, MODEL_FILE, TrainOptions, load_run};
 use dpl_model::{Checkpoint, Variant};
 use dpl_sim::render::{Renderer, RendererConfig};
@@ -25,8 +25,11 @@ use std::path::{Path, PathBuf};
 /// How big a reproduction is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Profile {
-    /// For a 2-core CPU machine: 32×32 images, few epochs and trials (about 15 minutes for
-    /// one task and three models).
+    /// For a 2-core CPU machine: 32×32 images, 55 epochs, 36 trials (about 15 minutes for
+    /// one task and three models), and a soft-argmax temperature of 1e-2 instead of
+    /// Table I's 1e-4: in so short a training the near-hard argmax left (iii) driving one
+    /// mean approach (at 60 epochs, training seeds 0 and 1: 16 and 10 of 36 drawer trials
+    /// with 1e-2, 11 and 0 with 1e-4).
     Quick,
     /// Table I (64×64), 36 trials per task × model, long training: a long CPU run or a GPU.
     Paper,
@@ -48,6 +51,8 @@ pub struct ProfileSettings {
     pub batch_size: usize,
     /// Learning rate.
     pub learning_rate: f64,
+    /// Soft-argmax temperature of the attention encoder.
+    pub temperature: f64,
     /// Closed-loop trials per task × model × seed.
     pub trials: usize,
 }
@@ -59,9 +64,10 @@ impl Profile {
             Self::Quick => ProfileSettings {
                 demos: 24,
                 image_size: 32,
-                epochs: 60,
+                epochs: 55,
                 batch_size: 2,
                 learning_rate: 3e-3,
+                temperature: 1e-2,
                 trials: 36,
             },
             Self::Paper => ProfileSettings {
@@ -70,6 +76,7 @@ impl Profile {
                 epochs: 1000,
                 batch_size: 5,
                 learning_rate: 1e-3,
+                temperature: 1e-4,
                 trials: 36,
             },
             Self::Smoke => ProfileSettings {
@@ -78,6 +85,7 @@ impl Profile {
                 epochs: 2,
                 batch_size: 2,
                 learning_rate: 3e-3,
+                temperature: 1e-2,
                 trials: 2,
             },
         }
@@ -163,6 +171,10 @@ pub struct Cell {
     pub model: String,
     /// Success rate per seed (%).
     pub success: Vec<f64>,
+    /// Successful trials per seed.
+    pub successes: Vec<usize>,
+    /// Trials per seed.
+    pub trials: Vec<usize>,
     /// Mean jerk per seed.
     pub jerk: Vec<f64>,
     /// Mean attention rate per seed.
@@ -440,6 +452,7 @@ fn train_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<(), Error> {
                         format!("train.seed={seed}"),
                         format!("train.batch_size={}", settings.batch_size),
                         format!("train.learning_rate={}", settings.learning_rate),
+                        format!("model.temperature={}", settings.temperature),
                     ]
                 },
             },
@@ -542,6 +555,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                 task: task.name().into(),
                 model: variant.name().into(),
                 success: vec![],
+                successes: vec![],
+                trials: vec![],
                 jerk: vec![],
                 attention: vec![],
                 demo_jerk: f64::NAN,
@@ -552,6 +567,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
             // Jobs are in model order, then seed order.
             for report in reports.by_ref().take(options.seeds) {
                 cell.success.push(100.0 * report.success_rate);
+                cell.successes.push(report.successes);
+                cell.trials.push(report.trial_count);
                 cell.jerk.push(report.jerk.mean);
                 cell.attention.push(report.attention_rate.mean);
                 cell.demo_jerk = report.demo_jerk.mean;
@@ -576,7 +593,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         "profile": format!("{:?}", options.profile).to_lowercase(),
         "settings": {
             "demos": settings.demos, "image_size": settings.image_size, "epochs": settings.epochs,
-            "batch_size": settings.batch_size, "learning_rate": settings.learning_rate, "trials": settings.trials,
+            "batch_size": settings.batch_size, "learning_rate": settings.learning_rate,
+            "temperature": settings.temperature, "trials": settings.trials,
         },
         "cells": cells,
     });
@@ -610,6 +628,18 @@ fn cached_report(v: &serde_json::Value) -> Option<EvalReport> {
         // is stale, and the evaluation runs again.
         gripper_input: serde_json::from_value(v["gripper_input"].clone()).ok()?,
         trials: vec![],
+        // Reports written before the counts were recorded: counted from the trial list.
+        trial_count: v["trial_count"]
+            .as_u64()
+            .map(|n| n as usize)
+            .or_else(|| v["trials"].as_array().map(Vec::len))?,
+        successes: v["successes"].as_u64().map(|n| n as usize).or_else(|| {
+            v["trials"].as_array().map(|t| {
+                t.iter()
+                    .filter(|t| t["success"].as_bool() == Some(true))
+                    .count()
+            })
+        })?,
         success_rate: v["success_rate"].as_f64()?,
         jerk: stat(&v["jerk"])?,
         attention_rate: stat(&v["attention_rate"])?,
@@ -647,20 +677,21 @@ fn render_report(
     let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", options.profile);
     let _ = writeln!(
         r,
-        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}); {} closed-loop trials per task × model × seed; {} seed(s). Wall time {:.0} s.\n",
+        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). Wall time {:.0} s.\n",
         s.demos,
         s.image_size,
         s.image_size,
         s.epochs,
         s.batch_size,
         s.learning_rate,
+        s.temperature,
         s.trials,
         options.seeds,
         seconds
     );
     let _ = writeln!(
         r,
-        "Ours: mean over seeds (± std over seeds when there are several). Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
+        "Ours: mean over seeds (± std over seeds when there are several); in Table II, in brackets, the 95 % Wilson interval of the success rate over all of the cell's trials. Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
     );
     let header = |r: &mut String, title: &str| {
         let _ = writeln!(r, "## {title}\n");
@@ -693,7 +724,18 @@ fn render_report(
             let mut row = format!("| {label} |");
             for t in tasks {
                 let ours = cell_of(t, m).map_or("–".to_string(), |c| match which {
-                    0 => pm(&c.success, 1),
+                    0 => {
+                        // The binomial uncertainty of the pooled trials: one seed's 36
+                        // trials cannot tell 20 % from 35 %.
+                        let (lo, hi) =
+                            wilson_interval(c.successes.iter().sum(), c.trials.iter().sum());
+                        format!(
+                            "{} [{:.0}–{:.0}]",
+                            pm(&c.success, 1),
+                            100.0 * lo,
+                            100.0 * hi
+                        )
+                    }
                     1 => pm(&c.jerk, 1),
                     _ => pm(&c.attention, 3),
                 });

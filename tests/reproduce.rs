@@ -57,6 +57,22 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
     assert_eq!(results["profile"], "smoke");
+    // Table II gives each success rate with the 95 % Wilson interval of its trials,
+    // read from the counts the evaluation recorded.
+    for cell in results["cells"].as_array().unwrap() {
+        let (k, n) = (
+            cell["successes"][0].as_u64().unwrap() as usize,
+            cell["trials"][0].as_u64().unwrap() as usize,
+        );
+        assert_eq!(n, 2);
+        let (lo, hi) = dpl_testbed::metrics::wilson_interval(k, n);
+        let interval = format!("[{:.0}–{:.0}]", 100.0 * lo, 100.0 * hi);
+        assert!(report.contains(&interval), "no {interval} in:\n{report}");
+    }
+    assert_eq!(
+        results["settings"]["temperature"].as_f64(),
+        Some(Profile::Smoke.settings().temperature)
+    );
     for model in ["i", "iii"] {
         let eval: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(a.join(format!("eval/drawer_{model}_seed0.json"))).unwrap(),

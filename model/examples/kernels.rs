@@ -1,5 +1,6 @@
-//! Times the host kernels of the Table-I image layers (forward, backward) at 64×64:
-//! `cargo run --release -p dpl-model --example kernels [frames]`.
+//! Times the host kernels of the Table-I image layers (forward, backward) at 64×64, or at
+//! another image side (the quick profile trains at 32):
+//! `cargo run --release -p dpl-model --example kernels [frames] [layer prefix|all] [side]`.
 use dpl_model::kernels::{Conv3x3, ConvKind};
 use std::time::Instant;
 
@@ -8,16 +9,24 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(64);
+    let side: usize = std::env::args()
+        .nth(3)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(64)
+        .max(9);
     let layers = [
-        ("conv1 3→16", ConvKind::Conv, 3, 16, 64),
-        ("conv2 16→32", ConvKind::Conv, 16, 32, 62),
-        ("conv3 32→8", ConvKind::Conv, 32, 8, 60),
-        ("deconv1 8→32", ConvKind::Transposed, 8, 32, 58),
-        ("deconv2 32→16", ConvKind::Transposed, 32, 16, 60),
-        ("deconv3 16→3", ConvKind::Transposed, 16, 3, 62),
+        ("conv1 3→16", ConvKind::Conv, 3, 16, side),
+        ("conv2 16→32", ConvKind::Conv, 16, 32, side - 2),
+        ("conv3 32→8", ConvKind::Conv, 32, 8, side - 4),
+        ("deconv1 8→32", ConvKind::Transposed, 8, 32, side - 6),
+        ("deconv2 32→16", ConvKind::Transposed, 32, 16, side - 4),
+        ("deconv3 16→3", ConvKind::Transposed, 16, 3, side - 2),
     ];
-    let only = std::env::args().nth(2);
-    println!("{frames} frames, {} threads", rayon::current_num_threads());
+    let only = std::env::args().nth(2).filter(|o| o != "all");
+    println!(
+        "{frames} frames at {side}×{side}, {} threads",
+        rayon::current_num_threads()
+    );
     for (name, kind, ci, co, side) in layers {
         if only.as_deref().is_some_and(|o| !name.starts_with(o)) {
             continue;

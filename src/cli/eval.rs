@@ -98,13 +98,16 @@ pub fn print_report(r: &EvalReport) {
             t.failure.map_or("", |f| f.name())
         );
     }
+    let (lo, hi) = dpl_testbed::metrics::wilson_interval(r.successes, r.trial_count);
     println!(
-        "{} model ({}): success {:.1}% ({}/{}), jerk {:.1} ± {:.1} m²/s⁶ (demonstrations {:.1} ± {:.1}), attention rate {:.3} ± {:.3} /s, tracking error {:.3} ± {:.3} rad; {:.1} s wall, {:.1}× real time",
+        "{} model ({}): success {:.1}% ({}/{}, 95 % interval {:.0}–{:.0} %), jerk {:.1} ± {:.1} m²/s⁶ (demonstrations {:.1} ± {:.1}), attention rate {:.3} ± {:.3} /s, tracking error {:.3} ± {:.3} rad; {:.1} s wall, {:.1}× real time",
         r.task,
         r.model,
         100.0 * r.success_rate,
-        r.trials.iter().filter(|t| t.success).count(),
-        r.trials.len(),
+        r.successes,
+        r.trial_count,
+        100.0 * lo,
+        100.0 * hi,
         r.jerk.mean,
         r.jerk.std,
         r.demo_jerk.mean,
