@@ -101,6 +101,21 @@ pub struct CheckpointMeta {
     pub parameters: usize,
 }
 
+/// Inserts into `target` every key of `defaults` it lacks, recursively into objects both
+/// have.
+fn fill_missing(target: &mut serde_json::Value, defaults: &serde_json::Value) {
+    if let (Some(t), Some(d)) = (target.as_object_mut(), defaults.as_object()) {
+        for (key, value) in d {
+            match t.get_mut(key) {
+                Some(existing) => fill_missing(existing, value),
+                None => {
+                    t.insert(key.clone(), value.clone());
+                }
+            }
+        }
+    }
+}
+
 /// A checkpoint in memory.
 #[derive(Debug, Clone)]
 pub struct Checkpoint {
@@ -210,8 +225,18 @@ impl Checkpoint {
         let optimizer = sections.pop().unwrap_or_default();
         let weights = sections.pop().unwrap_or_default();
         let meta_bytes = sections.pop().unwrap_or_default();
-        let meta: CheckpointMeta =
+        let mut meta: serde_json::Value =
             serde_json::from_slice(&meta_bytes).map_err(|e| corrupt(&format!("metadata: {e}")))?;
+        // Training settings added after a checkpoint was written take their defaults (the
+        // behaviour the run was trained with).
+        if let (Some(train), Ok(defaults)) = (
+            meta.get_mut("train"),
+            serde_json::to_value(TrainConfig::new()),
+        ) {
+            fill_missing(train, &defaults);
+        }
+        let meta: CheckpointMeta =
+            serde_json::from_value(meta).map_err(|e| corrupt(&format!("metadata: {e}")))?;
         Ok(Self {
             meta,
             weights,

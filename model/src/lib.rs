@@ -37,6 +37,6 @@ pub use fastconv::Kernels;
 pub use model::{DplConfig, DplModel};
 pub use policy::{Policy, PolicyOutput, RawObservation};
 pub use recurrent::Variant;
-pub use train::{TrainConfig, Trainer};
+pub use train::{LrSchedule, TrainConfig, Trainer};
 
 pub use normalize::{Bounds, NormalizeError};

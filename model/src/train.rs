@@ -26,9 +26,12 @@ pub struct TrainConfig {
     /// Sequences per mini-batch.
     #[config(default = 5)]
     pub batch_size: usize,
-    /// Adam learning rate.
+    /// Adam learning rate (the schedule's peak).
     #[config(default = 1e-3)]
     pub learning_rate: f64,
+    /// How the learning rate changes over the run's `epochs`.
+    #[config(default = "LrSchedule::Constant")]
+    pub lr_schedule: LrSchedule,
     /// Adam ε.
     #[config(default = 1e-7)]
     pub adam_epsilon: f64,
@@ -48,6 +51,40 @@ pub struct TrainConfig {
     /// on burn-flex; burn's layers elsewhere) or `reference` (burn's layers everywhere).
     #[config(default = "Kernels::Fast")]
     pub kernels: Kernels,
+}
+
+/// How the learning rate changes from epoch to epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    /// `learning_rate` throughout (eipl's tutorials).
+    #[default]
+    Constant,
+    /// Cosine decay from `learning_rate` at the first epoch towards 0 after the last:
+    /// epoch `e` of `E` (1-based) uses `learning_rate · ½ (1 + cos(π (e − 1) / E))`.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The learning rate of epoch `epoch` (1-based) of `epochs`, from the peak `lr`.
+    ///
+    /// ```
+    /// use dpl_model::train::LrSchedule;
+    /// assert_eq!(LrSchedule::Constant.rate(1e-3, 7, 10), 1e-3);
+    /// assert_eq!(LrSchedule::Cosine.rate(1e-3, 1, 10), 1e-3);
+    /// assert!((LrSchedule::Cosine.rate(1e-3, 6, 10) - 0.5e-3).abs() < 1e-12);
+    /// ```
+    pub fn rate(self, lr: f64, epoch: usize, epochs: usize) -> f64 {
+        match self {
+            Self::Constant => lr,
+            Self::Cosine => {
+                // Past the configured epochs (a resumed run extended): the last rate.
+                let e = epoch.clamp(1, epochs.max(1));
+                let progress = (e - 1) as f64 / epochs.max(1) as f64;
+                lr * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())
+            }
+        }
+    }
 }
 
 /// One epoch's mean loss terms (per batch of sequences).
@@ -390,6 +427,10 @@ impl Trainer {
         let mut log = LossLog::default();
         let batches: Vec<&[usize]> = order.chunks(self.config.batch_size).collect();
         let nb = batches.len() as f64;
+        let lr = self
+            .config
+            .lr_schedule
+            .rate(self.config.learning_rate, epoch, self.config.epochs);
         for idx in batches {
             let (inputs, targets) = train.batch(
                 idx,
@@ -407,9 +448,7 @@ impl Trainer {
             }
             log.add(&l, 1.0 / nb);
             let grads = GradientsParams::from_grads(terms.total.backward(), &self.model);
-            self.model = self
-                .optim
-                .step(self.config.learning_rate, self.model.clone(), grads);
+            self.model = self.optim.step(lr, self.model.clone(), grads);
             self.steps += 1;
         }
         let validation = match validation {

@@ -116,6 +116,59 @@ fn same_seed_gives_bit_identical_weights() {
     assert_eq!(bits(a.model()), bits(b.model()), "after training");
 }
 
+/// The cosine schedule's first epoch runs at the peak rate, as the constant schedule does;
+/// from the second on the rates and so the weights differ; a resumed cosine run equals an
+/// uninterrupted one.
+#[test]
+fn the_learning_rate_schedule_is_applied_per_epoch_and_resumes() {
+    let run = |schedule: dpl_model::LrSchedule, epochs: usize, stop: usize| {
+        let data = moving_blob_sequences(4, 8, SIZE);
+        let config = TrainConfig::new()
+            .with_epochs(epochs)
+            .with_batch_size(2)
+            .with_seed(4)
+            .with_lr_schedule(schedule);
+        let mut t = Trainer::new(
+            DplConfig::new(Variant::Single, 2).with_image_size(SIZE),
+            config,
+            data.bounds().unwrap(),
+            &device(),
+        )
+        .unwrap();
+        let mut after = Vec::new();
+        for _ in 0..stop {
+            t.run_epoch(&data, None).unwrap();
+            after.push(bits(t.model()));
+        }
+        (t, data, after)
+    };
+    let (_, _, constant) = run(dpl_model::LrSchedule::Constant, 3, 3);
+    let (straight, data, cosine) = run(dpl_model::LrSchedule::Cosine, 3, 3);
+    assert_eq!(constant[0], cosine[0], "epoch 1: both at the peak rate");
+    assert_ne!(
+        constant[1], cosine[1],
+        "epoch 2: cosine below the peak rate"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("last.ckpt");
+    let (first, _, _) = run(dpl_model::LrSchedule::Cosine, 3, 2);
+    Checkpoint::from_trainer(&first, &task(), true)
+        .unwrap()
+        .save(&path)
+        .unwrap();
+    let mut resumed = Checkpoint::load(&path)
+        .unwrap()
+        .into_trainer(&device())
+        .unwrap();
+    assert_eq!(
+        resumed.config().lr_schedule,
+        dpl_model::LrSchedule::Cosine,
+        "the schedule is part of the checkpoint"
+    );
+    resumed.run_epoch(&data, None).unwrap();
+    assert_eq!(bits(resumed.model()), bits(straight.model()));
+}
+
 #[test]
 fn resumed_training_equals_uninterrupted_training() {
     let dir = tempfile::tempdir().unwrap();
