@@ -16,7 +16,7 @@ use crate::Error;
 use crate::eval::{EvalOptions, EvalReport, References, evaluate, trials_csv};
 use crate::metrics::{mean_std, wilson_interval};
 use crate::training::{self, ConfigSources, MODEL_FILE, TrainOptions, load_run};
-use dpl_model::{Checkpoint, Variant};
+use dpl_model::{Checkpoint, LrSchedule, Variant};
 use dpl_sim::render::{Renderer, RendererConfig};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -26,10 +26,11 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Profile {
     /// For a 2-core CPU machine: 32×32 images, 55 epochs, 36 trials (about 15 minutes for
-    /// one task and three models), and a soft-argmax temperature of 1e-2 instead of
-    /// Table I's 1e-4: in so short a training the near-hard argmax left (iii) driving one
-    /// mean approach (at 60 epochs, training seeds 0 and 1: 16 and 10 of 36 drawer trials
-    /// with 1e-2, 11 and 0 with 1e-4).
+    /// one task and three models). Two settings differ from Table I / eipl because they
+    /// matter in so short a training (measured for (iii), drawer, 36 trials, training
+    /// seeds 0 and 1): a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs:
+    /// 16 and 10 successes against 11 and 0), and the learning rate decayed on a cosine
+    /// instead of held (at 55 epochs: 15 and 33; held, seed 0: 5).
     Quick,
     /// Table I (64×64), 36 trials per task × model, long training: a long CPU run or a GPU.
     Paper,
@@ -51,6 +52,8 @@ pub struct ProfileSettings {
     pub batch_size: usize,
     /// Learning rate.
     pub learning_rate: f64,
+    /// Learning-rate schedule over the epochs.
+    pub lr_schedule: LrSchedule,
     /// Soft-argmax temperature of the attention encoder.
     pub temperature: f64,
     /// Closed-loop trials per task × model × seed.
@@ -67,6 +70,7 @@ impl Profile {
                 epochs: 55,
                 batch_size: 2,
                 learning_rate: 3e-3,
+                lr_schedule: LrSchedule::Cosine,
                 temperature: 1e-2,
                 trials: 36,
             },
@@ -76,6 +80,7 @@ impl Profile {
                 epochs: 1000,
                 batch_size: 5,
                 learning_rate: 1e-3,
+                lr_schedule: LrSchedule::Constant,
                 temperature: 1e-4,
                 trials: 36,
             },
@@ -85,6 +90,7 @@ impl Profile {
                 epochs: 2,
                 batch_size: 2,
                 learning_rate: 3e-3,
+                lr_schedule: LrSchedule::Cosine,
                 temperature: 1e-2,
                 trials: 2,
             },
@@ -453,6 +459,13 @@ fn train_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<(), Error> {
                         format!("train.batch_size={}", settings.batch_size),
                         format!("train.learning_rate={}", settings.learning_rate),
                         format!("model.temperature={}", settings.temperature),
+                        format!(
+                            "train.lr_schedule={}",
+                            match settings.lr_schedule {
+                                LrSchedule::Constant => "constant",
+                                LrSchedule::Cosine => "cosine",
+                            }
+                        ),
                     ]
                 },
             },
@@ -594,7 +607,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         "settings": {
             "demos": settings.demos, "image_size": settings.image_size, "epochs": settings.epochs,
             "batch_size": settings.batch_size, "learning_rate": settings.learning_rate,
-            "temperature": settings.temperature, "trials": settings.trials,
+            "lr_schedule": settings.lr_schedule, "temperature": settings.temperature,
+            "trials": settings.trials,
         },
         "cells": cells,
     });
@@ -677,13 +691,14 @@ fn render_report(
     let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", options.profile);
     let _ = writeln!(
         r,
-        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). Wall time {:.0} s.\n",
+        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {:?} schedule, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). Wall time {:.0} s.\n",
         s.demos,
         s.image_size,
         s.image_size,
         s.epochs,
         s.batch_size,
         s.learning_rate,
+        s.lr_schedule,
         s.temperature,
         s.trials,
         options.seeds,
