@@ -459,13 +459,7 @@ fn train_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<(), Error> {
                         format!("train.batch_size={}", settings.batch_size),
                         format!("train.learning_rate={}", settings.learning_rate),
                         format!("model.temperature={}", settings.temperature),
-                        format!(
-                            "train.lr_schedule={}",
-                            match settings.lr_schedule {
-                                LrSchedule::Constant => "constant",
-                                LrSchedule::Cosine => "cosine",
-                            }
-                        ),
+                        format!("train.lr_schedule={}", settings.lr_schedule.name()),
                     ]
                 },
             },

@@ -66,6 +66,14 @@ pub enum LrSchedule {
 }
 
 impl LrSchedule {
+    /// Name in configs (`train.lr_schedule`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Constant => "constant",
+            Self::Cosine => "cosine",
+        }
+    }
+
     /// The learning rate of epoch `epoch` (1-based) of `epochs`, from the peak `lr`.
     ///
     /// ```
