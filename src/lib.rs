@@ -57,6 +57,22 @@ pub enum Error {
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] dpl_sim::render::RenderError),
+    /// A `dpl reproduce` output directory begun with other settings: resuming it would
+    /// mix the two (a report under one profile's name over the other's stages).
+    #[error(
+        "{dir} holds a reproduction begun as the {made_with} profile with other settings than this {asked} run's ({differences}); pass another --out{}",
+        if made_with == asked { " (the profile changed since: a finished stage would not be redone)".to_string() } else { format!(", or resume it with --profile {made_with}") }
+    )]
+    OutputMismatch {
+        /// The output directory.
+        dir: PathBuf,
+        /// The profile it was begun with.
+        made_with: String,
+        /// The profile asked for now.
+        asked: String,
+        /// The differing settings, `name then → now`.
+        differences: String,
+    },
     /// A run-level problem (wrong directory, wrong task…).
     #[error("{0}")]
     Run(String),

@@ -10,7 +10,12 @@
 //! OUT/eval/<task>_<model>_seed<k>.json   evaluation reports (+ .csv per trial)
 //! OUT/figures/                           loss curves, predicted images, attention GIFs, PCA
 //! OUT/report.md, OUT/results.json
+//! OUT/reproduce.json                     the profile and settings the directory was begun with
 //! ```
+//!
+//! A directory is resumed only with the settings it was begun with: another profile (or a
+//! profile whose settings changed since) is refused with [`Error::OutputMismatch`] before
+//! anything is written, since a finished stage would be reused under the new name.
 
 use crate::Error;
 use crate::eval::{EvalOptions, EvalReport, References, evaluate, trials_csv};
@@ -18,7 +23,7 @@ use crate::metrics::{mean_std, wilson_interval};
 use crate::training::{self, ConfigSources, MODEL_FILE, TrainOptions, load_run};
 use dpl_model::{Checkpoint, LrSchedule, Variant};
 use dpl_sim::render::{Renderer, RendererConfig};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -40,7 +45,7 @@ pub enum Profile {
 }
 
 /// The sizes of a profile.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ProfileSettings {
     /// Demonstrations per task.
     pub demos: usize,
@@ -202,6 +207,87 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     }
 }
 
+/// The file recording what an output directory was begun with.
+pub const STAMP_FILE: &str = "reproduce.json";
+
+fn profile_name(profile: Profile) -> String {
+    format!("{profile:?}").to_lowercase()
+}
+
+/// Refuses an output directory begun with other settings, and records the settings in a
+/// new one. A directory from before the stamp existed is judged by its `results.json`.
+fn claim_output(out: &Path, profile: Profile, settings: &ProfileSettings) -> Result<(), Error> {
+    let stamp = out.join(STAMP_FILE);
+    let now = serde_json::to_value(settings).map_err(|e| Error::Run(e.to_string()))?;
+    let recorded = [stamp.clone(), out.join("results.json")]
+        .into_iter()
+        .find_map(|path| std::fs::read_to_string(&path).ok().map(|text| (path, text)))
+        .map(|(path, text)| {
+            serde_json::from_str::<serde_json::Value>(&text).map_err(|e| Error::Config {
+                path,
+                message: format!("not a reproduction record: {e}"),
+            })
+        })
+        .transpose()?;
+    if let Some(then) = recorded {
+        let differences: Vec<String> = now
+            .as_object()
+            .into_iter()
+            .flatten()
+            .filter(|(key, value)| then["settings"].get(key.as_str()) != Some(value))
+            .map(|(key, value)| match then["settings"].get(key.as_str()) {
+                Some(old) => format!("{key} {old} → {value}"),
+                None => format!("{key} not recorded → {value}"),
+            })
+            .collect();
+        if !differences.is_empty() {
+            return Err(Error::OutputMismatch {
+                dir: out.to_path_buf(),
+                made_with: then["profile"].as_str().unwrap_or("unknown").to_string(),
+                asked: profile_name(profile),
+                differences: differences.join(", "),
+            });
+        }
+    }
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    if !stamp.exists() {
+        let json = serde_json::json!({ "profile": profile_name(profile), "settings": now });
+        let text = serde_json::to_string_pretty(&json).map_err(|e| Error::Run(e.to_string()))?;
+        std::fs::write(&stamp, text).map_err(io(&stamp))?;
+    }
+    Ok(())
+}
+
+/// How many stages an invocation found finished by an earlier one.
+#[derive(Debug, Default)]
+struct Reused {
+    datasets: std::sync::atomic::AtomicUsize,
+    trainings: std::sync::atomic::AtomicUsize,
+    evaluations: std::sync::atomic::AtomicUsize,
+}
+
+impl Reused {
+    fn count(counter: &std::sync::atomic::AtomicUsize) {
+        counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// "" when nothing was reused, else what was, of how many.
+    fn describe(&self, tasks: usize, runs: usize) -> String {
+        let get = |c: &std::sync::atomic::AtomicUsize| c.load(std::sync::atomic::Ordering::Relaxed);
+        let (d, t, e) = (
+            get(&self.datasets),
+            get(&self.trainings),
+            get(&self.evaluations),
+        );
+        if d + t + e == 0 {
+            return String::new();
+        }
+        format!(
+            " in this invocation, which reused from earlier ones {d} of {tasks} dataset(s), {t} of {runs} training(s) and {e} of {runs} evaluation(s)"
+        )
+    }
+}
+
 fn finished(run: &Path, epochs: usize) -> bool {
     Checkpoint::load(&run.join(training::LAST_FILE)).is_ok_and(|c| c.meta.epoch >= epochs)
         && run.join(MODEL_FILE).exists()
@@ -223,6 +309,8 @@ struct TaskContext<'a> {
     eval_dir: PathBuf,
     settings: ProfileSettings,
     log: &'a (dyn Fn(&str) + Send + Sync),
+    /// Stages found finished.
+    reused: &'a Reused,
     /// The demonstrator references per seed, computed by the first evaluation there.
     references: std::sync::Mutex<std::collections::BTreeMap<usize, std::sync::Arc<References>>>,
 }
@@ -254,6 +342,7 @@ fn run_jobs(
     for (i, job) in jobs.iter().enumerate() {
         if finished(&job.run, ctx.settings.epochs) {
             (ctx.log)(&format!("{} train: done", job.tag));
+            Reused::count(&ctx.reused.trainings);
             queue.eval.push_back(i);
         } else {
             queue.train.push_back(i);
@@ -351,6 +440,7 @@ fn eval_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<EvalReport, Error> 
         .and_then(|v| cached_report(&v))
     {
         log(&format!("{tag} eval: done"));
+        Reused::count(&ctx.reused.evaluations);
         return Ok(r);
     }
     log(&format!("{tag} eval: {} trials", ctx.settings.trials));
@@ -503,6 +593,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         ));
     }
     let out = &options.out;
+    claim_output(out, options.profile, &settings)?;
+    let reused = Reused::default();
     let figures = out.join("figures");
     std::fs::create_dir_all(&figures).map_err(io(&figures))?;
     let eval_dir = out.join("eval");
@@ -515,6 +607,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         let data = out.join("data").join(task.name());
         if data.join("manifest.json").exists() {
             log(&format!("[{task_name}] demos: done ({})", data.display()));
+            Reused::count(&reused.datasets);
         } else {
             log(&format!(
                 "[{task_name}] demos: generating {}",
@@ -554,6 +647,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
             eval_dir: eval_dir.clone(),
             settings,
             log: log.as_ref(),
+            reused: &reused,
             references: Default::default(),
         };
         let mut reports = run_jobs(&jobs, &ctx, options.train_jobs)?.into_iter();
@@ -586,24 +680,18 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
             cells.push(cell);
         }
     }
-    let report = render_report(
-        options,
-        &settings,
-        &tasks,
-        &cells,
+    let wall = format!(
+        "Wall time {:.0} s{}.",
         started.elapsed().as_secs_f64(),
+        reused.describe(tasks.len(), cells.len() * options.seeds)
     );
+    let report = render_report(options, &settings, &tasks, &cells, &wall);
     let path = out.join("report.md");
     std::fs::write(&path, &report).map_err(io(&path))?;
     let results = out.join("results.json");
     let json = serde_json::json!({
-        "profile": format!("{:?}", options.profile).to_lowercase(),
-        "settings": {
-            "demos": settings.demos, "image_size": settings.image_size, "epochs": settings.epochs,
-            "batch_size": settings.batch_size, "learning_rate": settings.learning_rate,
-            "lr_schedule": settings.lr_schedule, "temperature": settings.temperature,
-            "trials": settings.trials,
-        },
+        "profile": profile_name(options.profile),
+        "settings": settings,
         "cells": cells,
     });
     std::fs::write(
@@ -679,13 +767,13 @@ fn render_report(
     s: &ProfileSettings,
     tasks: &[String],
     cells: &[Cell],
-    seconds: f64,
+    wall: &str,
 ) -> String {
     let mut r = String::new();
     let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", options.profile);
     let _ = writeln!(
         r,
-        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {:?} schedule, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). Wall time {:.0} s.\n",
+        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {:?} schedule, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
         s.demos,
         s.image_size,
         s.image_size,
@@ -696,7 +784,7 @@ fn render_report(
         s.temperature,
         s.trials,
         options.seeds,
-        seconds
+        wall
     );
     let _ = writeln!(
         r,

@@ -1,5 +1,6 @@
 //! `dpl reproduce` end to end at the smoke profile: the report and its files, resuming a
-//! finished output directory without redoing any stage, and trainings run side by side
+//! finished output directory without redoing any stage, refusing one begun with another
+//! profile, and trainings run side by side
 //! giving the same checkpoints as one after another.
 
 #![allow(clippy::unwrap_used)]
@@ -26,6 +27,21 @@ fn run(out: &Path, train_jobs: usize) -> Vec<String> {
     })
     .unwrap();
     lines.lock().unwrap().clone()
+}
+
+/// Every file under `dir` with its size.
+fn walk(dir: &Path) -> Vec<(std::path::PathBuf, u64)> {
+    let mut out = vec![];
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let entry = entry.unwrap();
+        let meta = entry.metadata().unwrap();
+        if meta.is_dir() {
+            out.extend(walk(&entry.path()));
+        } else {
+            out.push((entry.path(), meta.len()));
+        }
+    }
+    out
 }
 
 fn checkpoint(out: &Path, model: &str) -> Vec<u8> {
@@ -103,6 +119,43 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
     assert!(!again.iter().any(|l| l.contains("epoch")), "{again:?}");
     let after: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(&a, m)).collect();
     assert_eq!(before, after);
+    // The report's wall time is this invocation's and says what it reused.
+    assert!(!report.contains("reused"), "{report}");
+    let resumed = std::fs::read_to_string(a.join("report.md")).unwrap();
+    assert!(
+        resumed.contains(
+            "reused from earlier ones 1 of 1 dataset(s), 2 of 2 training(s) and 2 of 2 evaluation(s)"
+        ),
+        "{resumed}"
+    );
+
+    // Another profile's settings are refused before anything is touched: the finished
+    // smoke stages would otherwise be reported as the quick profile's.
+    let listing = |dir: &Path| {
+        let mut names: Vec<_> = walk(dir);
+        names.sort();
+        names
+    };
+    let files = listing(&a);
+    let refused = reproduce(&ReproduceOptions {
+        profile: Profile::Quick,
+        tasks: vec![],
+        models: MODELS.to_vec(),
+        seeds: 1,
+        out: a.clone(),
+        train_jobs: 1,
+        log: Box::new(|_: &str| {}),
+    })
+    .unwrap_err();
+    let message = refused.to_string();
+    assert!(
+        matches!(refused, dpl_testbed::Error::OutputMismatch { .. }),
+        "{message}"
+    );
+    for needle in ["smoke", "image_size 16 → 32", "--profile smoke"] {
+        assert!(message.contains(needle), "`{needle}` not in: {message}");
+    }
+    assert_eq!(files, listing(&a));
 
     // One training at a time gives the same bytes as two side by side (in the same
     // directory: a checkpoint records its dataset's path).
