@@ -788,7 +788,7 @@ fn render_report(
     );
     let _ = writeln!(
         r,
-        "Ours: mean over seeds (± std over seeds when there are several); in Table II, in brackets, the 95 % Wilson interval of the success rate over all of the cell's trials. Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
+        "Ours: mean over seeds (± std over seeds when there are several); in Table II, in brackets, the 95 % Wilson interval of the success rate over all of the cell's trials, and with several seeds each seed's successes. Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
     );
     let header = |r: &mut String, title: &str| {
         let _ = writeln!(r, "## {title}\n");
@@ -826,8 +826,23 @@ fn render_report(
                         // trials cannot tell 20 % from 35 %.
                         let (lo, hi) =
                             wilson_interval(c.successes.iter().sum(), c.trials.iter().sum());
+                        // Over several seeds, each seed's count: the spread is the
+                        // training's, and the mean alone hides it.
+                        let per_seed = if c.successes.len() > 1 {
+                            let counts: Vec<String> =
+                                c.successes.iter().map(ToString::to_string).collect();
+                            let same = c.trials.windows(2).all(|w| w[0] == w[1]);
+                            let of = if same {
+                                format!(" of {}", c.trials[0])
+                            } else {
+                                String::new()
+                            };
+                            format!(" ({}{of} per seed)", counts.join(" / "))
+                        } else {
+                            String::new()
+                        };
                         format!(
-                            "{} [{:.0}–{:.0}]",
+                            "{} [{:.0}–{:.0}]{per_seed}",
                             pm(&c.success, 1),
                             100.0 * lo,
                             100.0 * hi
@@ -878,4 +893,59 @@ fn render_report(
         "Figures in `figures/`: loss curves (`*_loss.png`), open-loop predictions (`*_predictions/`), a closed-loop GIF with attention points beside the bird's-eye view (`*_trials/`), PCA of hidden states (`pca_*.png`). Per-trial results in `eval/*.csv`."
     );
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn options(seeds: usize) -> ReproduceOptions {
+        ReproduceOptions {
+            profile: Profile::Smoke,
+            tasks: vec![],
+            models: vec![Variant::SensoryUnion],
+            seeds,
+            out: PathBuf::from("unused"),
+            train_jobs: 1,
+            log: Box::new(|_: &str| {}),
+        }
+    }
+
+    fn cell(successes: &[usize], trials: usize) -> Cell {
+        let rate = |k: usize| 100.0 * k as f64 / trials as f64;
+        Cell {
+            task: "drawer".into(),
+            model: "iii".into(),
+            success: successes.iter().map(|&k| rate(k)).collect(),
+            successes: successes.to_vec(),
+            trials: vec![trials; successes.len()],
+            jerk: vec![1.0; successes.len()],
+            attention: vec![0.1; successes.len()],
+            demo_jerk: 1.0,
+            replay_success: 100.0,
+            replay_jerk: 1.0,
+            epochs: 2,
+        }
+    }
+
+    #[test]
+    fn table_ii_gives_mean_std_pooled_interval_and_each_seeds_count() {
+        let s = Profile::Smoke.settings();
+        let tasks = vec!["drawer".to_string()];
+        let report = render_report(&options(3), &s, &tasks, &[cell(&[15, 31, 1], 36)], "");
+        // Mean 43.5 %, std over the seeds 34.0 %, 47 of 108 pooled.
+        let (lo, hi) = wilson_interval(47, 108);
+        let expected = format!(
+            "| (iii): ours | 43.5 ± 34.0 [{:.0}–{:.0}] (15 / 31 / 1 of 36 per seed) | 83.3 |",
+            100.0 * lo,
+            100.0 * hi
+        );
+        assert!(report.contains(&expected), "{expected}\nnot in\n{report}");
+
+        let one = render_report(&options(1), &s, &tasks, &[cell(&[15], 36)], "");
+        assert!(
+            one.contains("| (iii): ours | 41.7 [27–58] | 83.3 |"),
+            "{one}"
+        );
+    }
 }
