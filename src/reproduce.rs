@@ -554,6 +554,7 @@ fn train_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<(), Error> {
                 },
             },
             resume,
+            save_every: 0,
         },
         &dpl_model::burn::prelude::Device::default().autodiff(),
         |p| {

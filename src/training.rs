@@ -205,6 +205,15 @@ pub struct TrainOptions {
     pub sources: ConfigSources,
     /// Continue `RUN/last.ckpt`.
     pub resume: bool,
+    /// Also keep the model of every `save_every`-th epoch as `RUN/epoch_NNNN.ckpt`
+    /// ([`epoch_file`]; 0: only `model.ckpt` and `last.ckpt`), e.g. to choose a checkpoint
+    /// by closed-loop trials, which the validation loss does not predict.
+    pub save_every: usize,
+}
+
+/// The file name of epoch `epoch`'s snapshot (see [`TrainOptions::save_every`]).
+pub fn epoch_file(epoch: usize) -> String {
+    format!("epoch_{epoch:04}.ckpt")
 }
 
 /// Progress of a run, reported after every epoch.
@@ -394,6 +403,10 @@ pub fn train(
             Checkpoint::from_trainer(&trainer, &task, false)?.save(&dir.join(MODEL_FILE))?;
         }
         Checkpoint::from_trainer(&trainer, &task, true)?.save(&last)?;
+        if options.save_every > 0 && log.epoch % options.save_every == 0 {
+            Checkpoint::from_trainer(&trainer, &task, false)?
+                .save(&dir.join(epoch_file(log.epoch)))?;
+        }
         progress(Progress {
             log,
             epochs,

@@ -51,6 +51,7 @@ fn pipeline(root: &Path, threads: usize) -> (BTreeMap<String, Vec<u8>>, Vec<Vec<
                     ..Default::default()
                 },
                 resume: false,
+                save_every: 0,
             },
             &Device::default().autodiff(),
             |_| {},

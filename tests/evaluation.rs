@@ -129,6 +129,7 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
                 ..Default::default()
             },
             resume: false,
+            save_every: 0,
         },
         &Device::default().autodiff(),
         |_| {},

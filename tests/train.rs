@@ -46,8 +46,16 @@ fn train_resume_predict_and_bad_input() {
         "2",
     ];
     args.extend(fast);
-    let out = ok(&args);
+    let mut snapshots = args.clone();
+    snapshots.extend(["--save-every", "1"]);
+    let out = ok(&snapshots);
     assert!(out.contains("trained 2 epochs"), "{out}");
+    // --save-every 1: one model checkpoint per epoch, each of its own epoch.
+    for epoch in [1, 2] {
+        let ckpt = dpl_model::Checkpoint::load(&run.join(format!("epoch_{epoch:04}.ckpt")))
+            .unwrap_or_else(|e| panic!("epoch {epoch}: {e}"));
+        assert_eq!(ckpt.meta.epoch, epoch);
+    }
     for f in [
         "config.toml",
         "loss.csv",
@@ -87,6 +95,10 @@ fn train_resume_predict_and_bad_input() {
         .map(|l| l.split(',').next().unwrap())
         .collect();
     assert_eq!(epochs, ["1", "2", "3"], "{csv}");
+    assert!(
+        !run.join("epoch_0003.ckpt").exists(),
+        "snapshots only when asked"
+    );
     let pred = tmp.path().join("pred");
     let out = ok(&[
         "predict",

@@ -33,6 +33,10 @@ pub struct TrainArgs {
     /// Continue the run in --out from its last.ckpt.
     #[arg(long)]
     resume: bool,
+    /// Also keep the model of every N-th epoch as RUN/epoch_NNNN.ckpt (for `dpl eval
+    /// --run RUN/epoch_NNNN.ckpt`).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    save_every: usize,
 }
 
 /// Write open-loop predictions of a trained model on recorded sequences.
@@ -78,6 +82,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             set: args.set.clone(),
         },
         resume: args.resume,
+        save_every: args.save_every,
     };
     let device = device().autodiff();
     let pb = ProgressBar::new(0);
