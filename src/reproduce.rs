@@ -26,6 +26,7 @@ use dpl_sim::render::{Renderer, RendererConfig};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// How big a reproduction is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -234,10 +235,10 @@ fn claim_output(out: &Path, profile: Profile, settings: &ProfileSettings) -> Res
             .as_object()
             .into_iter()
             .flatten()
-            .filter(|(key, value)| then["settings"].get(key.as_str()) != Some(value))
-            .map(|(key, value)| match then["settings"].get(key.as_str()) {
-                Some(old) => format!("{key} {old} → {value}"),
-                None => format!("{key} not recorded → {value}"),
+            .filter_map(|(key, value)| match then["settings"].get(key.as_str()) {
+                Some(old) if old == value => None,
+                Some(old) => Some(format!("{key} {old} → {value}")),
+                None => Some(format!("{key} not recorded → {value}")),
             })
             .collect();
         if !differences.is_empty() {
@@ -261,24 +262,20 @@ fn claim_output(out: &Path, profile: Profile, settings: &ProfileSettings) -> Res
 /// How many stages an invocation found finished by an earlier one.
 #[derive(Debug, Default)]
 struct Reused {
-    datasets: std::sync::atomic::AtomicUsize,
-    trainings: std::sync::atomic::AtomicUsize,
-    evaluations: std::sync::atomic::AtomicUsize,
+    datasets: AtomicUsize,
+    trainings: AtomicUsize,
+    evaluations: AtomicUsize,
 }
 
 impl Reused {
-    fn count(counter: &std::sync::atomic::AtomicUsize) {
-        counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    fn count(counter: &AtomicUsize) {
+        counter.fetch_add(1, Ordering::Relaxed);
     }
 
     /// "" when nothing was reused, else what was, of how many.
     fn describe(&self, tasks: usize, runs: usize) -> String {
-        let get = |c: &std::sync::atomic::AtomicUsize| c.load(std::sync::atomic::Ordering::Relaxed);
-        let (d, t, e) = (
-            get(&self.datasets),
-            get(&self.trainings),
-            get(&self.evaluations),
-        );
+        let [d, t, e] =
+            [&self.datasets, &self.trainings, &self.evaluations].map(|c| c.load(Ordering::Relaxed));
         if d + t + e == 0 {
             return String::new();
         }

@@ -398,15 +398,19 @@ pub fn train(
         trained_epochs += 1;
         append(&csv_path, &csv_row(&log, seconds))?;
         let score = log.validation.map_or(log.train.total, |v| v.total);
-        if score < best.0 || !dir.join(MODEL_FILE).exists() {
-            best = (score.min(best.0), log.epoch);
-            Checkpoint::from_trainer(&trainer, &task, false)?.save(&dir.join(MODEL_FILE))?;
+        let improved = score < best.0 || !dir.join(MODEL_FILE).exists();
+        let snapshot = options.save_every > 0 && log.epoch % options.save_every == 0;
+        if improved || snapshot {
+            let model = Checkpoint::from_trainer(&trainer, &task, false)?;
+            if improved {
+                best = (score.min(best.0), log.epoch);
+                model.save(&dir.join(MODEL_FILE))?;
+            }
+            if snapshot {
+                model.save(&dir.join(epoch_file(log.epoch)))?;
+            }
         }
         Checkpoint::from_trainer(&trainer, &task, true)?.save(&last)?;
-        if options.save_every > 0 && log.epoch % options.save_every == 0 {
-            Checkpoint::from_trainer(&trainer, &task, false)?
-                .save(&dir.join(epoch_file(log.epoch)))?;
-        }
         progress(Progress {
             log,
             epochs,

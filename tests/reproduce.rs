@@ -10,6 +10,8 @@ use dpl_testbed::reproduce::{Profile, ReproduceOptions, reproduce};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
+mod common;
+
 const MODELS: [Variant; 2] = [Variant::Single, Variant::SensoryUnion];
 
 /// Runs the smoke pipeline into `out`; returns its progress lines.
@@ -27,21 +29,6 @@ fn run(out: &Path, train_jobs: usize) -> Vec<String> {
     })
     .unwrap();
     lines.lock().unwrap().clone()
-}
-
-/// Every file under `dir` with its size.
-fn walk(dir: &Path) -> Vec<(std::path::PathBuf, u64)> {
-    let mut out = vec![];
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let entry = entry.unwrap();
-        let meta = entry.metadata().unwrap();
-        if meta.is_dir() {
-            out.extend(walk(&entry.path()));
-        } else {
-            out.push((entry.path(), meta.len()));
-        }
-    }
-    out
 }
 
 fn checkpoint(out: &Path, model: &str) -> Vec<u8> {
@@ -131,12 +118,7 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
 
     // Another profile's settings are refused before anything is touched: the finished
     // smoke stages would otherwise be reported as the quick profile's.
-    let listing = |dir: &Path| {
-        let mut names: Vec<_> = walk(dir);
-        names.sort();
-        names
-    };
-    let files = listing(&a);
+    let before_refusal = common::files(&a);
     let refused = reproduce(&ReproduceOptions {
         profile: Profile::Quick,
         tasks: vec![],
@@ -155,7 +137,10 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
     for needle in ["smoke", "image_size 16 → 32", "--profile smoke"] {
         assert!(message.contains(needle), "`{needle}` not in: {message}");
     }
-    assert_eq!(files, listing(&a));
+    assert!(
+        before_refusal == common::files(&a),
+        "the refusal changed files"
+    );
 
     // One training at a time gives the same bytes as two side by side (in the same
     // directory: a checkpoint records its dataset's path).
