@@ -147,12 +147,8 @@ pub struct EvalReport {
     pub realtime_factor: f64,
 }
 
-/// Evaluates a checkpoint on `task` (which must be the task it was trained on).
-pub fn evaluate(
-    ckpt: &Checkpoint,
-    task_name: &str,
-    options: &EvalOptions,
-) -> Result<EvalReport, Error> {
+/// The task `task_name`, refusing a checkpoint trained on another one or no trials.
+fn task_for(ckpt: &Checkpoint, task_name: &str, trials: usize) -> Result<Box<dyn Task>, Error> {
     let task = dpl_tasks::task(task_name)?;
     if ckpt.meta.task.name != task.name() {
         return Err(Error::Run(format!(
@@ -161,14 +157,37 @@ pub fn evaluate(
             task.name()
         )));
     }
-    if options.trials == 0 {
+    if trials == 0 {
         return Err(Error::Run("--trials must be at least 1".into()));
     }
+    Ok(task)
+}
+
+/// Runs `options.trials` closed-loop trials of `ckpt` on `task_name` at the seed's
+/// placements, in parallel, and returns them in trial order — the trials of [`evaluate`]
+/// without the demonstrator references, the PCA or the aggregates (what a checkpoint
+/// selection needs).
+pub fn run_trials(
+    ckpt: &Checkpoint,
+    task_name: &str,
+    options: &EvalOptions,
+) -> Result<Vec<Trial>, Error> {
+    let task = task_for(ckpt, task_name, options.trials)?;
     let (placements, seeds, pool) = trial_setup(task.as_ref(), options)?;
+    trials_on(ckpt, task.as_ref(), options, &placements, &seeds, &pool)
+}
+
+/// The trials of [`run_trials`] at given placements and scene seeds, on `pool`.
+fn trials_on(
+    ckpt: &Checkpoint,
+    task: &dyn Task,
+    options: &EvalOptions,
+    placements: &[dpl_tasks::Placement],
+    seeds: &[u64],
+    pool: &rayon::ThreadPool,
+) -> Result<Vec<Trial>, Error> {
     let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
-    let started = std::time::Instant::now();
     let device = dpl_model::burn::prelude::Device::default();
-    let task_ref: &dyn Task = task.as_ref();
     let results: Vec<Result<Trial, Error>> = pool.install(|| {
         (0..options.trials)
             .into_par_iter()
@@ -192,7 +211,7 @@ pub fn evaluate(
                     };
                     let (p, seed) = (&placements[i], seeds[i]);
                     let mut trial = guarded(i, seed, p, || {
-                        rollout(task_ref, p, i, seed, policy, Some(renderer), ro)
+                        rollout(task, p, i, seed, policy, Some(renderer), ro)
                     });
                     if let Some(dir) = &options.gif_dir
                         && !trial.frames.is_empty()
@@ -215,9 +234,25 @@ pub fn evaluate(
             )
             .collect()
     });
-    let wall = started.elapsed().as_secs_f64();
     let mut trials = results.into_iter().collect::<Result<Vec<_>, _>>()?;
     trials.sort_by_key(|t| t.index);
+    Ok(trials)
+}
+
+/// Evaluates a checkpoint on `task` (which must be the task it was trained on).
+pub fn evaluate(
+    ckpt: &Checkpoint,
+    task_name: &str,
+    options: &EvalOptions,
+) -> Result<EvalReport, Error> {
+    let task = task_for(ckpt, task_name, options.trials)?;
+    let (placements, seeds, pool) = trial_setup(task.as_ref(), options)?;
+    let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
+    let started = std::time::Instant::now();
+    let device = dpl_model::burn::prelude::Device::default();
+    let task_ref: &dyn Task = task.as_ref();
+    let mut trials = trials_on(ckpt, task_ref, options, &placements, &seeds, &pool)?;
+    let wall = started.elapsed().as_secs_f64();
     // The scripted demonstrator at the same placements: the jerk reference, and its
     // commands replayed at the model rate through the same closed loop.
     let key = ReferenceKey::new(task.name(), options, control_dt);

@@ -12,6 +12,7 @@ pub mod predict;
 pub mod reproduce;
 pub mod rollout;
 pub mod scene;
+pub mod select;
 pub mod stress;
 pub mod training;
 

@@ -6,12 +6,17 @@
 //!
 //! ```text
 //! OUT/data/<task>/                       datasets
-//! OUT/runs/<task>/<model>/seed<k>/       training runs (see crate::training)
+//! OUT/runs/<task>/<model>/seed<k>/       training runs (see crate::training), with the
+//!                                        checkpoint selection (crate::select)
 //! OUT/eval/<task>_<model>_seed<k>.json   evaluation reports (+ .csv per trial)
 //! OUT/figures/                           loss curves, predicted images, attention GIFs, PCA
 //! OUT/report.md, OUT/results.json
 //! OUT/reproduce.json                     the profile and settings the directory was begun with
 //! ```
+//!
+//! With a profile that selects checkpoints (quick, paper), each run keeps a snapshot every
+//! few epochs and the one evaluated is chosen by closed-loop trials at placements of their
+//! own (seed 500 + training seed; the evaluation's are at 1000 + training seed).
 //!
 //! A directory is resumed only with the settings it was begun with: another profile (or a
 //! profile whose settings changed since) is refused with [`Error::OutputMismatch`] before
@@ -20,6 +25,7 @@
 use crate::Error;
 use crate::eval::{EvalOptions, EvalReport, References, evaluate, trials_csv};
 use crate::metrics::{mean_std, wilson_interval};
+use crate::select::{SELECTED_FILE, SelectOptions, Selection, select};
 use crate::training::{self, ConfigSources, MODEL_FILE, TrainOptions, load_run};
 use dpl_model::{Checkpoint, LrSchedule, Variant};
 use dpl_sim::render::{Renderer, RendererConfig};
@@ -31,17 +37,23 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// How big a reproduction is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Profile {
-    /// For a 2-core CPU machine: 32×32 images, 55 epochs, 36 trials (about 15 minutes for
-    /// one task and three models). Two settings differ from Table I / eipl because they
-    /// matter in so short a training (measured for (iii), drawer, 36 trials, training
-    /// seeds 0 and 1): a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs:
-    /// 16 and 10 successes against 11 and 0), and the learning rate decayed on a cosine
-    /// instead of held (at 55 epochs: 15 and 33; held, seed 0: 5).
+    /// For a 2-core CPU machine: 32×32 images, 50 epochs, the checkpoint of epochs 35, 40,
+    /// 45 or 50 chosen by 8 closed-loop trials, 36 trials (about 15 minutes for one task
+    /// and three models). Two settings differ from Table I / eipl because they matter in
+    /// so short a training (measured for (iii), drawer, 36 trials, training seeds 0 and 1):
+    /// a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs: 16 and 10
+    /// successes against 11 and 0), and the learning rate decayed on a cosine instead of
+    /// held (at 55 epochs: 15 and 33; held, seed 0: 5). The selection is there because the
+    /// closed loop of so short a training swings from epoch to epoch, and its validation
+    /// loss does not tell (measured at 55 epochs, (iii), seeds 0 and 2: the snapshots of
+    /// epochs 35–55 succeeded in 8–19 and 0–15 of 36 trials; 12 selection trials picked
+    /// the best at both seeds).
     Quick,
-    /// Table I (64×64), 36 trials per task × model, long training: a long CPU run or a GPU.
+    /// Table I (64×64), 36 trials per task × model, long training (1000 epochs, the
+    /// checkpoint of epochs 500, 600, …, 1000 chosen by 12 trials): a long CPU run or a GPU.
     Paper,
-    /// For tests of the pipeline itself: 6 demonstrations at 16×16, 2 epochs, 2 trials —
-    /// seconds, and numbers that mean nothing.
+    /// For tests of the pipeline itself: 6 demonstrations at 16×16, 2 epochs (the
+    /// checkpoint chosen by 1 trial), 2 trials — seconds, and numbers that mean nothing.
     Smoke,
 }
 
@@ -64,6 +76,13 @@ pub struct ProfileSettings {
     pub temperature: f64,
     /// Closed-loop trials per task × model × seed.
     pub trials: usize,
+    /// Keep a snapshot every this many epochs and evaluate the one chosen by closed-loop
+    /// trials (crate::select); 0: evaluate `model.ckpt` (lowest validation loss).
+    pub select_every: usize,
+    /// Snapshots of earlier epochs are not candidates.
+    pub select_from: usize,
+    /// Selection trials per candidate.
+    pub select_trials: usize,
 }
 
 impl Profile {
@@ -73,12 +92,15 @@ impl Profile {
             Self::Quick => ProfileSettings {
                 demos: 24,
                 image_size: 32,
-                epochs: 55,
+                epochs: 50,
                 batch_size: 2,
                 learning_rate: 3e-3,
                 lr_schedule: LrSchedule::Cosine,
                 temperature: 1e-2,
                 trials: 36,
+                select_every: 5,
+                select_from: 35,
+                select_trials: 8,
             },
             Self::Paper => ProfileSettings {
                 demos: 24,
@@ -89,6 +111,9 @@ impl Profile {
                 lr_schedule: LrSchedule::Constant,
                 temperature: 1e-4,
                 trials: 36,
+                select_every: 100,
+                select_from: 500,
+                select_trials: 12,
             },
             Self::Smoke => ProfileSettings {
                 demos: 6,
@@ -99,6 +124,9 @@ impl Profile {
                 lr_schedule: LrSchedule::Cosine,
                 temperature: 1e-2,
                 trials: 2,
+                select_every: 1,
+                select_from: 1,
+                select_trials: 1,
             },
         }
     }
@@ -199,6 +227,11 @@ pub struct Cell {
     pub replay_jerk: f64,
     /// Epochs trained.
     pub epochs: usize,
+    /// The epoch of the checkpoint evaluated, per seed (that of `model.ckpt` without a
+    /// selection).
+    pub evaluated_epoch: Vec<usize>,
+    /// Each seed's checkpoint selection (empty without one).
+    pub selections: Vec<Selection>,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
@@ -264,6 +297,7 @@ fn claim_output(out: &Path, profile: Profile, settings: &ProfileSettings) -> Res
 struct Reused {
     datasets: AtomicUsize,
     trainings: AtomicUsize,
+    selections: AtomicUsize,
     evaluations: AtomicUsize,
 }
 
@@ -273,14 +307,24 @@ impl Reused {
     }
 
     /// "" when nothing was reused, else what was, of how many.
-    fn describe(&self, tasks: usize, runs: usize) -> String {
-        let [d, t, e] =
-            [&self.datasets, &self.trainings, &self.evaluations].map(|c| c.load(Ordering::Relaxed));
-        if d + t + e == 0 {
+    fn describe(&self, tasks: usize, runs: usize, selecting: bool) -> String {
+        let [d, t, s, e] = [
+            &self.datasets,
+            &self.trainings,
+            &self.selections,
+            &self.evaluations,
+        ]
+        .map(|c| c.load(Ordering::Relaxed));
+        if d + t + s + e == 0 {
             return String::new();
         }
+        let selections = if selecting {
+            format!(", {s} of {runs} checkpoint selection(s)")
+        } else {
+            String::new()
+        };
         format!(
-            " in this invocation, which reused from earlier ones {d} of {tasks} dataset(s), {t} of {runs} training(s) and {e} of {runs} evaluation(s)"
+            " in this invocation, which reused from earlier ones {d} of {tasks} dataset(s), {t} of {runs} training(s){selections} and {e} of {runs} evaluation(s)"
         )
     }
 }
@@ -318,7 +362,7 @@ struct Queue {
     train: std::collections::VecDeque<usize>,
     eval: std::collections::VecDeque<usize>,
     training: usize,
-    reports: Vec<Option<Result<EvalReport, Error>>>,
+    reports: Vec<Option<Result<Evaluated, Error>>>,
 }
 
 /// Trains every unfinished run of `jobs` and evaluates every run, on `parallel` workers
@@ -329,7 +373,7 @@ fn run_jobs(
     jobs: &[TrainJob],
     ctx: &TaskContext<'_>,
     parallel: usize,
-) -> Result<Vec<EvalReport>, Error> {
+) -> Result<Vec<Evaluated>, Error> {
     let mut queue = Queue {
         train: Default::default(),
         eval: Default::default(),
@@ -425,20 +469,86 @@ fn unpanicked<T>(job: &TrainJob, f: impl FnOnce() -> Result<T, Error>) -> Result
         .unwrap_or_else(|_| Err(Error::Run(format!("{} panicked", job.tag))))
 }
 
-/// The evaluation report of a finished run: read back from `eval/`, or evaluated (and the
-/// first seed's figures drawn).
-fn eval_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<EvalReport, Error> {
+/// A finished run's evaluation and the selection of the checkpoint evaluated.
+struct Evaluated {
+    report: EvalReport,
+    selection: Option<Selection>,
+}
+
+/// The seed of a training seed's selection placements (the evaluation's are at 1000 +
+/// seed).
+fn selection_seed(seed: usize) -> u64 {
+    500 + seed as u64
+}
+
+/// The checkpoint selection of a finished run with the profile's settings: read back from
+/// the run directory, or made.
+fn select_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<Selection, Error> {
+    let s = &ctx.settings;
+    let options = SelectOptions {
+        trials: s.select_trials,
+        seed: selection_seed(job.seed),
+        from_epoch: s.select_from,
+        threads: None,
+    };
+    if let Some(done) = Selection::read(&job.run)?
+        && done.options == options
+        && job.run.join(SELECTED_FILE).exists()
+    {
+        (ctx.log)(&format!(
+            "{} select: done (epoch {})",
+            job.tag,
+            done.best().epoch
+        ));
+        Reused::count(&ctx.reused.selections);
+        return Ok(done);
+    }
+    (ctx.log)(&format!(
+        "{} select: {} trials per checkpoint from epoch {}",
+        job.tag, s.select_trials, s.select_from
+    ));
+    let selection = select(&job.run, ctx.task, &options, |c| {
+        (ctx.log)(&format!(
+            "{} select: epoch {}: {} of {} successes, progress {:.3}",
+            job.tag, c.epoch, c.successes, s.select_trials, c.progress
+        ));
+    })?;
+    (ctx.log)(&format!(
+        "{} select: chose epoch {}",
+        job.tag,
+        selection.best().epoch
+    ));
+    Ok(selection)
+}
+
+/// The evaluation of a finished run (after its checkpoint selection, when the profile
+/// makes one): read back from `eval/`, or evaluated (and the first seed's figures drawn).
+fn eval_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<Evaluated, Error> {
     let (tag, run, seed, log) = (&job.tag, &job.run, job.seed, ctx.log);
+    let selection = if ctx.settings.select_every > 0 {
+        Some(select_one(job, ctx)?)
+    } else {
+        None
+    };
     let stem = format!("{}_{}_seed{seed}", ctx.task, job.variant.name());
     let json = ctx.eval_dir.join(format!("{stem}.json"));
+    // A saved report is of this run's checkpoint when it is of the chosen epoch.
     if let Some(r) = std::fs::read_to_string(&json)
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| cached_report(&v))
+        .filter(|r| {
+            selection
+                .as_ref()
+                .is_none_or(|s| s.best().epoch == r.epochs)
+        })
     {
         log(&format!("{tag} eval: done"));
         Reused::count(&ctx.reused.evaluations);
-        return Ok(r);
+        return Ok(Evaluated {
+            report: r,
+            selection,
+        });
     }
     log(&format!("{tag} eval: {} trials", ctx.settings.trials));
     let ckpt = load_run(run)?;
@@ -517,7 +627,10 @@ fn eval_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<EvalReport, Error> 
         r.jerk.mean,
         r.attention_rate.mean
     ));
-    Ok(r)
+    Ok(Evaluated {
+        report: r,
+        selection,
+    })
 }
 
 /// Trains (or resumes) one run to the profile's epochs.
@@ -551,7 +664,7 @@ fn train_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<(), Error> {
                 },
             },
             resume,
-            save_every: 0,
+            save_every: settings.select_every,
         },
         &dpl_model::burn::prelude::Device::default().autodiff(),
         |p| {
@@ -661,10 +774,12 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                 demo_jerk: f64::NAN,
                 replay_success: f64::NAN,
                 replay_jerk: f64::NAN,
-                epochs: 0,
+                epochs: settings.epochs,
+                evaluated_epoch: vec![],
+                selections: vec![],
             };
             // Jobs are in model order, then seed order.
-            for report in reports.by_ref().take(options.seeds) {
+            for Evaluated { report, selection } in reports.by_ref().take(options.seeds) {
                 cell.success.push(100.0 * report.success_rate);
                 cell.successes.push(report.successes);
                 cell.trials.push(report.trial_count);
@@ -673,7 +788,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
                 cell.demo_jerk = report.demo_jerk.mean;
                 cell.replay_success = 100.0 * report.replay.success_rate;
                 cell.replay_jerk = report.replay.jerk.mean;
-                cell.epochs = report.epochs;
+                cell.evaluated_epoch.push(report.epochs);
+                cell.selections.extend(selection);
             }
             cells.push(cell);
         }
@@ -681,7 +797,11 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     let wall = format!(
         "Wall time {:.0} s{}.",
         started.elapsed().as_secs_f64(),
-        reused.describe(tasks.len(), cells.len() * options.seeds)
+        reused.describe(
+            tasks.len(),
+            cells.len() * options.seeds,
+            settings.select_every > 0
+        )
     );
     let report = render_report(options, &settings, &tasks, &cells, &wall);
     let path = out.join("report.md");
@@ -788,6 +908,13 @@ fn render_report(
         r,
         "Ours: mean over seeds (± std over seeds when there are several); in Table II, in brackets, the 95 % Wilson interval of the success rate over all of the cell's trials, and with several seeds each seed's successes. Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
     );
+    if s.select_every > 0 {
+        let _ = writeln!(
+            r,
+            "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept every {} epochs from epoch {} on (and the lowest-validation-loss `model.ckpt`), the one with the most successes in {} trials at placements of their own (seed 500 + training seed; the evaluation's are at 1000 + training seed), ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
+            s.select_every, s.select_from, s.select_trials
+        );
+    }
     let header = |r: &mut String, title: &str| {
         let _ = writeln!(r, "## {title}\n");
         let mut h = String::from("| Model |");
@@ -886,6 +1013,41 @@ fn render_report(
         }
         let _ = writeln!(r);
     }
+    if cells.iter().any(|c| !c.selections.is_empty()) {
+        let _ = writeln!(
+            r,
+            "## Checkpoint selection\n\nPer run, each candidate's epoch: successes of the selection trials (mean task progress at the end, in the task's unit); the evaluated one in bold.\n\n| Task | Model | Seed | Candidates | Evaluated epoch |\n|---|---|---|---|---|"
+        );
+        for c in cells {
+            for (seed, sel) in c.selections.iter().enumerate() {
+                let candidates: Vec<String> = sel
+                    .candidates
+                    .iter()
+                    .enumerate()
+                    .map(|(i, k)| {
+                        let text = format!(
+                            "{}: {}/{} ({:.3})",
+                            k.epoch, k.successes, sel.options.trials, k.progress
+                        );
+                        if i == sel.chosen {
+                            format!("**{text}**")
+                        } else {
+                            text
+                        }
+                    })
+                    .collect();
+                let _ = writeln!(
+                    r,
+                    "| {} | ({}) | {seed} | {} | {} |",
+                    c.task,
+                    c.model,
+                    candidates.join(" · "),
+                    sel.best().epoch
+                );
+            }
+        }
+        let _ = writeln!(r);
+    }
     let _ = writeln!(
         r,
         "Figures in `figures/`: loss curves (`*_loss.png`), open-loop predictions (`*_predictions/`), a closed-loop GIF with attention points beside the bird's-eye view (`*_trials/`), PCA of hidden states (`pca_*.png`). Per-trial results in `eval/*.csv`."
@@ -923,6 +1085,8 @@ mod tests {
             replay_success: 100.0,
             replay_jerk: 1.0,
             epochs: 2,
+            evaluated_epoch: vec![2; successes.len()],
+            selections: vec![],
         }
     }
 

@@ -6,9 +6,14 @@
 //! RUN/config.toml   the resolved configuration (model + train)
 //! RUN/loss.csv      one row per epoch: training and validation loss terms
 //! RUN/loss.png      the loss curves
-//! RUN/model.ckpt    the weights with the lowest validation loss (model only; what eval loads)
+//! RUN/model.ckpt    the weights with the lowest validation loss (model only)
 //! RUN/last.ckpt     the latest epoch with optimizer state (what --resume continues)
+//! RUN/epoch_NNNN.ckpt  every N-th epoch's weights, with --save-every N
+//! RUN/selected.ckpt the snapshot chosen by closed-loop trials (`dpl select`, crate::select)
 //! ```
+//!
+//! A run's model ([`load_run`]) is `selected.ckpt` when a selection chose one, else
+//! `model.ckpt`; training more epochs forgets the selection.
 
 use crate::Error;
 use crate::plot::{LinePlot, Series};
@@ -392,6 +397,10 @@ pub fn train(
     let started = Instant::now();
     let mut trained_epochs = 0usize;
     while !trainer.finished() {
+        if trained_epochs == 0 {
+            // The checkpoints a selection compared are about to change.
+            crate::select::forget(dir)?;
+        }
         let t0 = Instant::now();
         let log = trainer.run_epoch(&train_set, validation.as_ref())?;
         let seconds = t0.elapsed().as_secs_f64();
@@ -458,13 +467,25 @@ fn append(path: &Path, line: &str) -> Result<(), Error> {
     writeln!(f, "{line}").map_err(io)
 }
 
-/// Loads the model checkpoint of a run directory (or a checkpoint file given directly).
-pub fn load_run(run: &Path) -> Result<Checkpoint, Error> {
-    let path = if run.is_dir() {
-        run.join(MODEL_FILE)
+/// The checkpoint file [`load_run`] reads for `run`: a run directory's
+/// `selected.ckpt` when a selection chose one, else its `model.ckpt`; a file as given.
+pub fn run_checkpoint(run: &Path) -> PathBuf {
+    if run.is_dir() {
+        let selected = run.join(crate::select::SELECTED_FILE);
+        if selected.exists() {
+            selected
+        } else {
+            run.join(MODEL_FILE)
+        }
     } else {
         run.to_path_buf()
-    };
+    }
+}
+
+/// Loads the model checkpoint of a run directory ([`run_checkpoint`]) or a checkpoint file
+/// given directly.
+pub fn load_run(run: &Path) -> Result<Checkpoint, Error> {
+    let path = run_checkpoint(run);
     if !path.exists() {
         return Err(Error::Run(format!(
             "{} holds no checkpoint ({MODEL_FILE}); train one with `dpl train --out {}`",

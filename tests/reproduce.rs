@@ -1,4 +1,5 @@
-//! `dpl reproduce` end to end at the smoke profile: the report and its files, resuming a
+//! `dpl reproduce` end to end at the smoke profile: the report and its files, the
+//! checkpoint chosen by closed-loop trials being the one evaluated, resuming a
 //! finished output directory without redoing any stage, refusing one begun with another
 //! profile, and trainings run side by side
 //! giving the same checkpoints as one after another.
@@ -35,6 +36,10 @@ fn checkpoint(out: &Path, model: &str) -> Vec<u8> {
     std::fs::read(out.join(format!("runs/drawer/{model}/seed0/model.ckpt"))).unwrap()
 }
 
+fn selection(out: &Path, model: &str) -> Vec<u8> {
+    std::fs::read(out.join(format!("runs/drawer/{model}/seed0/selection.json"))).unwrap()
+}
+
 #[test]
 fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically() {
     let tmp = tempfile::tempdir().unwrap();
@@ -50,6 +55,7 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
         "| (i) |",
         "| (iii): ours |",
         "scripted commands replayed at 10 Hz",
+        "## Checkpoint selection",
     ] {
         assert!(
             report.contains(needle),
@@ -82,6 +88,30 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
         )
         .unwrap();
         assert_eq!(eval["trials"].as_array().unwrap().len(), 2);
+        // The evaluated checkpoint is the selection's choice among the epochs kept (1 and
+        // 2), and results.json says which.
+        let run = a.join(format!("runs/drawer/{model}/seed0"));
+        let chosen: serde_json::Value = serde_json::from_slice(&selection(&a, model)).unwrap();
+        let candidates = chosen["candidates"].as_array().unwrap();
+        let epochs: Vec<u64> = candidates
+            .iter()
+            .map(|c| c["epoch"].as_u64().unwrap())
+            .collect();
+        assert_eq!(epochs, [1, 2]);
+        let best = &candidates[chosen["chosen"].as_u64().unwrap() as usize];
+        assert_eq!(eval["epochs"], best["epoch"]);
+        assert_eq!(
+            std::fs::read(run.join("selected.ckpt")).unwrap(),
+            std::fs::read(run.join(best["file"].as_str().unwrap())).unwrap()
+        );
+        let cell = results["cells"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["model"] == *model)
+            .unwrap();
+        assert_eq!(cell["evaluated_epoch"][0], best["epoch"]);
+        assert_eq!(cell["selections"][0], chosen);
         assert_eq!(eval["gripper_input"], "predicted");
         let csv = std::fs::read_to_string(a.join(format!("eval/drawer_{model}_seed0.csv")));
         assert_eq!(csv.unwrap().lines().count(), 3, "a header and two trials");
@@ -93,17 +123,24 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
 
     // A second run finds every stage done and changes no checkpoint.
     let before: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(&a, m)).collect();
+    let selections: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| selection(&a, m)).collect();
     let again = run(&a, 2);
     assert!(again.iter().any(|l| l.contains("demos: done")), "{again:?}");
     for tag in ["(i)", "(iii)"] {
-        for stage in ["train: done", "eval: done"] {
+        for stage in ["train: done", "select: done", "eval: done"] {
             assert!(
                 again.iter().any(|l| l.contains(tag) && l.contains(stage)),
                 "{tag} {stage}: {again:?}"
             );
         }
     }
-    assert!(!again.iter().any(|l| l.contains("epoch")), "{again:?}");
+    // No epoch trained, no selection trial run.
+    assert!(
+        !again
+            .iter()
+            .any(|l| l.contains(": loss") || l.contains("select: epoch")),
+        "{again:?}"
+    );
     let after: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(&a, m)).collect();
     assert_eq!(before, after);
     // The report's wall time is this invocation's and says what it reused.
@@ -111,7 +148,7 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
     let resumed = std::fs::read_to_string(a.join("report.md")).unwrap();
     assert!(
         resumed.contains(
-            "reused from earlier ones 1 of 1 dataset(s), 2 of 2 training(s) and 2 of 2 evaluation(s)"
+            "reused from earlier ones 1 of 1 dataset(s), 2 of 2 training(s), 2 of 2 checkpoint selection(s) and 2 of 2 evaluation(s)"
         ),
         "{resumed}"
     );
@@ -146,7 +183,11 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
     // directory: a checkpoint records its dataset's path).
     std::fs::rename(&a, &b).unwrap();
     run(&a, 1);
-    for (model, bytes) in ["i", "iii"].iter().zip(&before) {
+    for ((model, bytes), chosen) in ["i", "iii"].iter().zip(&before).zip(&selections) {
         assert!(&checkpoint(&a, model) == bytes, "model ({model}) differs");
+        assert!(
+            &selection(&a, model) == chosen,
+            "selection ({model}) differs"
+        );
     }
 }

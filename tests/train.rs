@@ -1,5 +1,6 @@
-//! `dpl train` and `dpl predict` on a small real dataset: run directory contents, resume,
-//! predictions, and clear errors on bad input.
+//! `dpl train`, `dpl select` and `dpl predict` on a small real dataset: run directory
+//! contents, choosing a snapshot by closed-loop trials, resume, predictions, and clear
+//! errors on bad input.
 
 #![allow(clippy::unwrap_used)]
 
@@ -75,6 +76,58 @@ fn train_resume_predict_and_bad_input() {
         config.contains("points = 4") && config.contains("image_size = 16"),
         "{config}"
     );
+    // `dpl select` tries each snapshot in closed loop and keeps the best as the run's
+    // model: `dpl eval --run RUN` then loads it.
+    let out = ok(&[
+        "select",
+        "--run",
+        s(&run),
+        "--task",
+        "picking",
+        "--trials",
+        "1",
+    ]);
+    assert!(
+        out.contains("epoch_0001.ckpt") && out.contains("epoch_0002.ckpt"),
+        "{out}"
+    );
+    assert!(out.contains("chose epoch_000"), "{out}");
+    let selection: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("selection.json")).unwrap())
+            .unwrap();
+    let chosen = &selection["candidates"][selection["chosen"].as_u64().unwrap() as usize];
+    assert_eq!(
+        std::fs::read(run.join("selected.ckpt")).unwrap(),
+        std::fs::read(run.join(chosen["file"].as_str().unwrap())).unwrap()
+    );
+    let eval = ok(&[
+        "eval",
+        "--run",
+        s(&run),
+        "--task",
+        "picking",
+        "--trials",
+        "1",
+    ]);
+    assert!(
+        eval.lines()
+            .next()
+            .unwrap()
+            .contains(&format!("selected.ckpt (epoch {})", chosen["epoch"])),
+        "{eval}"
+    );
+    fails(
+        &[
+            "select",
+            "--run",
+            s(&run),
+            "--task",
+            "drawer",
+            "--trials",
+            "1",
+        ],
+        &["trained on task `picking`, not `drawer`"],
+    );
     // Training again into the same directory needs --resume.
     fails(&args, &["already holds a run", "--resume"]);
     // Resume to 3 epochs: one more row, nothing repeated.
@@ -98,6 +151,21 @@ fn train_resume_predict_and_bad_input() {
     assert!(
         !run.join("epoch_0003.ckpt").exists(),
         "snapshots only when asked"
+    );
+    // Training on forgot the selection of the older checkpoints.
+    assert!(!run.join("selected.ckpt").exists() && !run.join("selection.json").exists());
+    // Nothing to choose from: only model.ckpt is of epoch 3 or later.
+    fails(
+        &[
+            "select",
+            "--run",
+            s(&run),
+            "--task",
+            "picking",
+            "--from-epoch",
+            "3",
+        ],
+        &["1 checkpoint(s) to choose from", "--save-every"],
     );
     let pred = tmp.path().join("pred");
     let out = ok(&[

@@ -4,13 +4,14 @@ use anyhow::Context;
 use clap::Args;
 use dpl_testbed::eval::{EvalOptions, EvalReport, evaluate, trials_csv};
 use dpl_testbed::reproduce::{Profile, ReproduceOptions, reproduce};
-use dpl_testbed::training::load_run;
+use dpl_testbed::training::{load_run, run_checkpoint};
 use std::path::PathBuf;
 
 /// Evaluate a trained model in closed loop.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Run directory (or checkpoint file).
+    /// Run directory (its selected.ckpt when `dpl select` chose one, else model.ckpt) or a
+    /// checkpoint file.
     #[arg(long)]
     run: PathBuf,
     /// Task (must be the one the model was trained on).
@@ -141,6 +142,11 @@ pub fn print_report(r: &EvalReport) {
 /// Runs `dpl eval`.
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let ckpt = load_run(&args.run)?;
+    println!(
+        "{} (epoch {})",
+        run_checkpoint(&args.run).display(),
+        ckpt.meta.epoch
+    );
     for dir in [&args.gif, &args.pca, &args.trace].into_iter().flatten() {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create the output directory {}", dir.display()))?;

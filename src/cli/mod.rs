@@ -5,6 +5,7 @@ mod demos;
 mod eval;
 mod render;
 mod robot;
+mod select;
 mod stress;
 mod train;
 
@@ -34,6 +35,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Open-loop predictions of a trained model: image strips, GIFs, joint plots.
     Predict(train::PredictArgs),
+    /// Choose a run's checkpoint (`train --save-every N`) by closed-loop trials.
+    Select(select::SelectArgs),
     /// Evaluate a trained model in closed loop (success, jerk, attention rate, PCA).
     Eval(eval::EvalArgs),
     /// The whole pipeline for tasks × models: demos → train → eval → report.md.
@@ -55,6 +58,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(args) => render::run(args),
         Command::Train(args) => train::run_train(args),
         Command::Predict(args) => train::run_predict(args),
+        Command::Select(args) => select::run(args),
         Command::Eval(args) => eval::run_eval(args),
         Command::Reproduce(args) => eval::run_reproduce(args),
         Command::Stress(args) => stress::run(args),
