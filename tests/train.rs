@@ -78,15 +78,8 @@ fn train_resume_predict_and_bad_input() {
     );
     // `dpl select` tries each snapshot in closed loop and keeps the best as the run's
     // model: `dpl eval --run RUN` then loads it.
-    let out = ok(&[
-        "select",
-        "--run",
-        s(&run),
-        "--task",
-        "picking",
-        "--trials",
-        "1",
-    ]);
+    let one_trial = |command, task| [command, "--run", s(&run), "--task", task, "--trials", "1"];
+    let out = ok(&one_trial("select", "picking"));
     assert!(
         out.contains("epoch_0001.ckpt") && out.contains("epoch_0002.ckpt"),
         "{out}"
@@ -100,15 +93,7 @@ fn train_resume_predict_and_bad_input() {
         std::fs::read(run.join("selected.ckpt")).unwrap(),
         std::fs::read(run.join(chosen["file"].as_str().unwrap())).unwrap()
     );
-    let eval = ok(&[
-        "eval",
-        "--run",
-        s(&run),
-        "--task",
-        "picking",
-        "--trials",
-        "1",
-    ]);
+    let eval = ok(&one_trial("eval", "picking"));
     assert!(
         eval.lines()
             .next()
@@ -117,15 +102,7 @@ fn train_resume_predict_and_bad_input() {
         "{eval}"
     );
     fails(
-        &[
-            "select",
-            "--run",
-            s(&run),
-            "--task",
-            "drawer",
-            "--trials",
-            "1",
-        ],
+        &one_trial("select", "drawer"),
         &["trained on task `picking`, not `drawer`"],
     );
     // Training again into the same directory needs --resume.
