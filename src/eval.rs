@@ -351,7 +351,9 @@ fn finite<'a>(trials: impl IntoIterator<Item = &'a Trial>, metric: fn(&Trial) ->
 }
 
 /// How many of `trials` failed for each reason.
-fn failure_counts<'a>(trials: impl IntoIterator<Item = &'a Trial>) -> BTreeMap<String, usize> {
+pub(crate) fn failure_counts<'a>(
+    trials: impl IntoIterator<Item = &'a Trial>,
+) -> BTreeMap<String, usize> {
     let mut counts = BTreeMap::new();
     for f in trials.into_iter().filter_map(|t| t.failure) {
         *counts.entry(f.name().to_string()).or_insert(0) += 1;

@@ -19,12 +19,12 @@
 //! ```
 
 use crate::Error;
-use crate::eval::{EvalOptions, run_trials};
-use crate::training::{MODEL_FILE, epoch_file};
+use crate::eval::{EvalOptions, failure_counts, run_trials};
+use crate::training::{MODEL_FILE, epoch_file, write_file};
 use dpl_model::Checkpoint;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The record of a selection in a run directory.
 pub const SELECTION_FILE: &str = "selection.json";
@@ -187,10 +187,6 @@ pub fn select(
     let mut scored = Vec::with_capacity(found.len());
     for (file, ckpt) in &found {
         let trials = run_trials(ckpt, task_name, &eval)?;
-        let mut failures = BTreeMap::new();
-        for f in trials.iter().filter_map(|t| t.failure) {
-            *failures.entry(f.name().to_string()).or_insert(0) += 1;
-        }
         let candidate = Candidate {
             file: file.clone(),
             epoch: ckpt.meta.epoch,
@@ -206,7 +202,7 @@ pub fn select(
                 })
                 .sum::<f64>()
                 / trials.len().max(1) as f64,
-            failures,
+            failures: failure_counts(&trials),
         };
         progress(&candidate);
         scored.push(candidate);
@@ -218,14 +214,10 @@ pub fn select(
         candidates: scored,
         chosen,
     };
-    let write = |path: PathBuf, bytes: &[u8]| {
-        std::fs::write(&path, bytes).map_err(|source| Error::Io { path, source })
-    };
-    let from = run.join(&selection.best().file);
-    let bytes = std::fs::read(&from).map_err(|source| Error::Io { path: from, source })?;
-    write(run.join(SELECTED_FILE), &bytes)?;
+    let (from, to) = (run.join(&selection.best().file), run.join(SELECTED_FILE));
+    std::fs::copy(&from, &to).map_err(|source| Error::Io { path: to, source })?;
     let json = serde_json::to_string_pretty(&selection).map_err(|e| Error::Run(e.to_string()))?;
-    write(run.join(SELECTION_FILE), json.as_bytes())?;
+    write_file(&run.join(SELECTION_FILE), json.as_bytes())?;
     Ok(selection)
 }
 
