@@ -4,7 +4,7 @@
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::data::{Normalization, denormalize_rows, hwc_to_chw, normalize_rows};
-use crate::model::{DplModel, Observation};
+use crate::model::{DplModel, Observation, Prediction};
 use crate::recurrent::{RecurrentState, Variant};
 use burn::prelude::*;
 use thiserror::Error;
@@ -152,10 +152,19 @@ impl Policy {
         self.previous = None;
     }
 
-    /// One control step.
+    /// One control step: the observation normalised (and mixed with the last prediction
+    /// when α < 1), the model stepped once, its predictions denormalised.
     pub fn step(&mut self, obs: &RawObservation<'_>) -> Result<PolicyOutput, PolicyError> {
-        let s = self.image_size;
-        let d = self.joint_dim;
+        let inputs = self.inputs(obs)?;
+        let observation = self.observation(obs.image, &inputs);
+        let (pred, state) = self.model.step(&observation, &self.state);
+        self.state = state;
+        self.output(pred)
+    }
+
+    /// The low-dimensional inputs, checked, normalised and mixed.
+    fn inputs(&self, obs: &RawObservation<'_>) -> Result<[Vec<f32>; 3], PolicyError> {
+        let (s, d) = (self.image_size, self.joint_dim);
         let size = |what, got, expected| {
             if got == expected {
                 Ok(())
@@ -198,18 +207,29 @@ impl Policy {
                 }
             }
         }
+        Ok(inputs)
+    }
+
+    /// The model's observation: the `[H, W, 3]` image as `[1, 3, H, W]` in [0, 1], the
+    /// inputs as `[1, d]` rows.
+    fn observation(&self, image_hwc: &[u8], inputs: &[Vec<f32>; 3]) -> Observation {
+        let (s, d) = (self.image_size, self.joint_dim);
         let mut image = vec![0.0f32; 3 * s * s];
-        hwc_to_chw(obs.image, &mut image);
+        hwc_to_chw(image_hwc, &mut image);
         let dev = &self.device;
         let row = |v: &[f32]| Tensor::<1>::from_floats(v, dev).reshape([1, d]);
-        let observation = Observation {
+        Observation {
             image: Tensor::<1>::from_floats(image.as_slice(), dev).reshape([1, 3, s, s]),
             commands: row(&inputs[0]),
             joints: row(&inputs[1]),
             torques: row(&inputs[2]),
-        };
-        let (pred, state) = self.model.step(&observation, &self.state);
-        self.state = state;
+        }
+    }
+
+    /// The step's predictions in raw units, refused when any is non-finite; remembers the
+    /// normalised ones for input mixing.
+    fn output(&mut self, pred: Prediction) -> Result<PolicyOutput, PolicyError> {
+        let s = self.image_size;
         let commands_n = tensor_vec(pred.commands);
         let joints_n = tensor_vec(pred.joints);
         let torques_n = tensor_vec(pred.torques);

@@ -121,21 +121,28 @@ fn image_layer_times<M: burn::module::Module>(
 
 /// Profiles one training step of the configured model on `device` (an autodiff device).
 pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
-    let (n, it, k, s) = (c.batch * c.steps, c.iterations, c.points, c.image_size);
     let mut rows = Vec::new();
-    let mut push = |part: String, count: usize, (forward_ms, backward_ms): (f64, f64)| {
-        rows.push(ProfileRow {
-            part,
-            count,
-            forward_ms,
-            backward_ms,
-        });
-    };
+    image_layers(c, device, &mut rows);
+    rows.push(recurrent_part(c, device));
+    rows.extend(batch_and_step(c, device));
+    rows
+}
+
+fn row(part: String, count: usize, (forward_ms, backward_ms): (f64, f64)) -> ProfileRow {
+    ProfileRow {
+        part,
+        count,
+        forward_ms,
+        backward_ms,
+    }
+}
+
+/// The image layers at their sizes in the model, the soft argmax and the heatmaps.
+fn image_layers(c: &ProfileConfig, device: &Device, rows: &mut Vec<ProfileRow>) {
+    let (n, it, k, s) = (c.batch * c.steps, c.iterations, c.points, c.image_size);
     let fast =
         c.kernels == Kernels::Fast && fast_path_applies(&Tensor::zeros([1, 1, 1, 1], device));
     let path = if fast { "fast" } else { "reference" };
-
-    // The image layers, at their sizes in the model.
     let enc = [(3, 16, s), (16, 32, s - 2), (32, k, s - 4)];
     for (i, &(ci, co, side)) in enc.iter().enumerate() {
         let config = Conv2dConfig::new([ci, co], [3, 3]);
@@ -153,40 +160,35 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
                 }
             },
         );
-        push(
-            format!("encoder conv{} {ci}→{co} @{side}² ({path})", i + 1),
-            2,
-            t,
-        );
+        let part = format!("encoder conv{} {ci}→{co} @{side}² ({path})", i + 1);
+        rows.push(row(part, 2, t));
     }
     let f = s - 6;
     let softmax = SpatialSoftmaxConfig::new().init();
     let x = filler([n, k, f, f], device);
-    push(
+    let t = layer_times(
+        it,
+        device,
+        &x,
+        |x| softmax.forward(x),
+        |x| softmax.forward(x),
+    );
+    rows.push(row(
         format!("spatial soft argmax [{n}, {k}, {f}, {f}]"),
         1,
-        layer_times(
-            it,
-            device,
-            &x,
-            |x| softmax.forward(x),
-            |x| softmax.forward(x),
-        ),
-    );
+        t,
+    ));
     let heat = InverseSpatialSoftmaxConfig::new(f, f).init();
     let points = filler([n, k, 2], device).add_scalar(0.5);
     let features = filler([n, k, f, f], device);
-    push(
-        "heatmaps × features".into(),
-        1,
-        layer_times(
-            it,
-            device,
-            &points,
-            |p| heat.forward(p) * features.clone().inner(),
-            |p| heat.forward(p) * features.clone(),
-        ),
+    let t = layer_times(
+        it,
+        device,
+        &points,
+        |p| heat.forward(p) * features.clone().inner(),
+        |p| heat.forward(p) * features.clone(),
     );
+    rows.push(row("heatmaps × features".into(), 1, t));
     let dec = [(k, 32, f), (32, 16, f + 2), (16, 3, f + 4)];
     for (i, &(ci, co, side)) in dec.iter().enumerate() {
         let config = ConvTranspose2dConfig::new([ci, co], [3, 3]);
@@ -204,15 +206,15 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
                 }
             },
         );
-        push(
-            format!("decoder deconv{} {ci}→{co} @{side}² ({path})", i + 1),
-            1,
-            t,
-        );
+        let part = format!("decoder deconv{} {ci}→{co} @{side}² ({path})", i + 1);
+        rows.push(row(part, 1, t));
     }
+}
 
-    // The recurrent part over the sequence (inputs of the real sizes).
-    let config = DplConfig::new(c.variant, k).with_image_size(s);
+/// The recurrent part over the sequence (inputs of the real sizes).
+fn recurrent_part(c: &ProfileConfig, device: &Device) -> ProfileRow {
+    let it = c.iterations;
+    let config = DplConfig::new(c.variant, c.points).with_image_size(c.image_size);
     let recurrent = config.recurrent().init(device);
     let dims = config.recurrent().modality_dims();
     let inputs: Vec<Tensor<3>> = dims
@@ -240,14 +242,17 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
     let fresh = || config.recurrent().init(device);
     let init_ms = time(it, device, fresh);
     let both = time(it, device, || run(&fresh(), &inputs, device).backward()) - init_ms;
-    push(
-        format!("recurrent part ({}) over {} steps", c.variant, c.steps),
-        1,
-        (forward, (both - forward).max(0.0)),
-    );
+    let part = format!("recurrent part ({}) over {} steps", c.variant, c.steps);
+    row(part, 1, (forward, (both - forward).max(0.0)))
+}
 
-    // Mini-batch assembly from raw sequences (u8 HWC images, noise on).
-    let data = moving_blob_sequences(c.batch, c.steps, s);
+/// The mini-batch assembly from raw sequences (u8 HWC images, noise on), and the whole
+/// step: its loss forward, its backward with Adam, and all of it.
+fn batch_and_step(c: &ProfileConfig, device: &Device) -> [ProfileRow; 3] {
+    let it = c.iterations;
+    let config = DplConfig::new(c.variant, c.points).with_image_size(c.image_size);
+    let inner = device.clone().inner();
+    let data = moving_blob_sequences(c.batch, c.steps, c.image_size);
     let norm = data.bounds().expect("synthetic bounds");
     let idx: Vec<usize> = (0..c.batch).collect();
     let noise = NoiseConfig::new();
@@ -256,13 +261,6 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
         data.batch(&idx, &norm, Some((&noise, &mut r)), device)
             .expect("synthetic batch")
     });
-    push(
-        "mini-batch (u8 → normalised tensors, noise)".into(),
-        1,
-        (batch_ms, 0.0),
-    );
-
-    // The whole step.
     let mut model = init_model(&config, 0, device);
     model.set_kernels(c.kernels);
     let (inputs, targets): (SequenceBatch, SequenceBatch) = data
@@ -286,11 +284,17 @@ pub fn profile_step(c: &ProfileConfig, device: &Device) -> Vec<ProfileRow> {
     });
     // The whole step's backward is not timed apart: timed on its own it came out slower
     // than the whole step (allocator and graph bookkeeping), so it is reported with Adam.
-    push(
-        "whole model: loss forward / backward + Adam".into(),
-        1,
-        (forward, (full - forward).max(0.0)),
-    );
-    push("whole training step".into(), 1, (full, 0.0));
-    rows
+    [
+        row(
+            "mini-batch (u8 → normalised tensors, noise)".into(),
+            1,
+            (batch_ms, 0.0),
+        ),
+        row(
+            "whole model: loss forward / backward + Adam".into(),
+            1,
+            (forward, (full - forward).max(0.0)),
+        ),
+        row("whole training step".into(), 1, (full, 0.0)),
+    ]
 }

@@ -1,27 +1,12 @@
 //! Criterion benchmarks of the physics step with the Panda (`cargo bench -p dpl-robots`).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dpl_robots::panda::{self, Panda, PandaConfig};
-use dpl_sim::WorldBuilder;
-use dpl_sim::scene::{BoxBuilder, TableBuilder};
+use dpl_robots::panda;
 
 fn panda_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("physics");
     for dt in [0.002, 0.005] {
-        let mut world = WorldBuilder::new().dt(dt).build().expect("world");
-        TableBuilder::new().build(&mut world);
-        BoxBuilder::cube(0.05, 0.1)
-            .position([0.45, 0.0, 0.025])
-            .build(&mut world);
-        let model = panda::model().expect("model");
-        let mut robot = Panda::spawn(
-            &mut world,
-            &model,
-            &PandaConfig::default(),
-            &panda::READY,
-            0.08,
-        )
-        .expect("spawn");
+        let (mut world, mut robot) = panda::benchmark_scene(dt).expect("scene");
         group.bench_function(format!("panda_table_cube_step_dt{dt}"), |b| {
             b.iter(|| {
                 let t = world.time();

@@ -20,8 +20,8 @@ pub enum HoldError {
     Sim(#[from] dpl_sim::SimError),
 }
 
-/// Result of holding a pose.
-#[derive(Debug, Clone, PartialEq)]
+/// Result of holding a pose (what `dpl robot gravity --json` prints).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct HoldResult {
     /// Names of the chain's movable joints.
     pub joints: Vec<String>,

@@ -56,6 +56,25 @@ pub const MAX_WIDTH: f64 = 0.08;
 /// Number of values in each sensed modality (7 joints + gripper).
 pub const DOF: usize = 8;
 
+/// The scene the physics benchmarks time (`dpl bench physics`, `cargo bench -p
+/// dpl-robots`): a world with physics step `dt`, the table, a 5 cm, 0.1 kg cube at
+/// (0.45, 0, 0.025) m and the Panda at the ready pose, gripper open.
+pub fn benchmark_scene(dt: f64) -> Result<(World, Panda), PandaError> {
+    let mut world = dpl_sim::WorldBuilder::new().dt(dt).build()?;
+    dpl_sim::scene::TableBuilder::new().build(&mut world);
+    dpl_sim::scene::BoxBuilder::cube(0.05, 0.1)
+        .position([0.45, 0.0, 0.025])
+        .build(&mut world);
+    let robot = Panda::spawn(
+        &mut world,
+        &model()?,
+        &PandaConfig::default(),
+        &READY,
+        MAX_WIDTH,
+    )?;
+    Ok((world, robot))
+}
+
 /// The embedded Panda model.
 pub fn model() -> Result<UrdfModel, UrdfError> {
     UrdfModel::from_str_at(
@@ -81,6 +100,9 @@ pub enum PandaError {
     /// A gripper width that is not finite.
     #[error("gripper width {0} is not a finite number")]
     BadWidth(f64),
+    /// The physics world refused a setting.
+    #[error(transparent)]
+    Sim(#[from] dpl_sim::SimError),
 }
 
 /// Servo settings of the Panda.

@@ -277,193 +277,241 @@ fn inertial(link: &urdf_rs::Link) -> Result<Option<LinkInertial>, TreeProblem> {
     }))
 }
 
+/// The joint kind of a URDF joint type.
+fn joint_kind(t: &urdf_rs::JointType) -> JointKind {
+    match t {
+        urdf_rs::JointType::Revolute => JointKind::Revolute,
+        urdf_rs::JointType::Continuous => JointKind::Continuous,
+        urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+        urdf_rs::JointType::Fixed => JointKind::Fixed,
+        urdf_rs::JointType::Floating => JointKind::Other("floating".into()),
+        urdf_rs::JointType::Planar => JointKind::Other("planar".into()),
+        urdf_rs::JointType::Spherical => JointKind::Other("spherical".into()),
+    }
+}
+
+/// A joint's validated limits: finite, effort and velocity ≥ 0, and lower ≤ upper for a
+/// limited joint (an unlimited one spans ±∞).
+fn joint_limits(j: &urdf_rs::Joint, kind: &JointKind) -> Result<JointLimits, TreeProblem> {
+    let lim = &j.limit;
+    for (field, v) in [("limit lower", lim.lower), ("limit upper", lim.upper)] {
+        check_value("joint", &j.name, field, v, true, "a finite number")?;
+    }
+    let (effort, velocity) = (lim.effort, lim.velocity);
+    check_value(
+        "joint",
+        &j.name,
+        "limit effort",
+        effort,
+        effort >= 0.0,
+        "an effort >= 0",
+    )?;
+    check_value(
+        "joint",
+        &j.name,
+        "limit velocity",
+        velocity,
+        velocity >= 0.0,
+        "a velocity >= 0",
+    )?;
+    if !matches!(kind, JointKind::Revolute | JointKind::Prismatic) {
+        return Ok(JointLimits {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            effort,
+            velocity,
+        });
+    }
+    if lim.lower > lim.upper {
+        return Err(TreeProblem::JointLimits {
+            joint: j.name.clone(),
+            lower: lim.lower,
+            upper: lim.upper,
+        });
+    }
+    Ok(JointLimits {
+        lower: lim.lower,
+        upper: lim.upper,
+        effort,
+        velocity,
+    })
+}
+
+/// A joint's axis (a non-zero finite vector for a movable joint) and its dynamics
+/// (damping and dry friction ≥ 0).
+fn joint_axis_and_dynamics(
+    j: &urdf_rs::Joint,
+    kind: &JointKind,
+) -> Result<(Unit<Vector3<f64>>, f64, f64), TreeProblem> {
+    let a = Vector3::from(j.axis.xyz.0);
+    if kind.is_movable() && !(a.iter().all(|v| v.is_finite()) && a.norm() > 1e-9) {
+        return Err(TreeProblem::InvalidValue {
+            element: "joint",
+            name: j.name.clone(),
+            field: "axis norm",
+            value: a.norm(),
+            expected: "a non-zero finite axis",
+        });
+    }
+    let axis = Unit::try_new(a, 1e-12).unwrap_or(Vector3::x_axis());
+    let (damping, friction) = j
+        .dynamics
+        .as_ref()
+        .map_or((0.0, 0.0), |d| (d.damping, d.friction));
+    let n = &j.name;
+    check_value(
+        "joint",
+        n,
+        "dynamics damping",
+        damping,
+        damping >= 0.0,
+        "a damping >= 0",
+    )?;
+    check_value(
+        "joint",
+        n,
+        "dynamics friction",
+        friction,
+        friction >= 0.0,
+        "a friction >= 0",
+    )?;
+    Ok((axis, damping, friction))
+}
+
+/// The links of a URDF, validated, with an index by name (duplicates refused).
+fn tree_links(
+    robot: &urdf_rs::Robot,
+) -> Result<(Vec<TreeLink>, std::collections::HashMap<&str, usize>), TreeProblem> {
+    let mut index = std::collections::HashMap::new();
+    let mut links = Vec::with_capacity(robot.links.len());
+    for (i, l) in robot.links.iter().enumerate() {
+        if index.insert(l.name.as_str(), i).is_some() {
+            return Err(TreeProblem::Duplicate("link", l.name.clone()));
+        }
+        geometry(l)?;
+        links.push(TreeLink {
+            name: l.name.clone(),
+            parent_joint: None,
+            inertial: inertial(l)?,
+            visuals: l.visual.len(),
+            collisions: l.collision.len(),
+        });
+    }
+    Ok((links, index))
+}
+
+/// The joints of a URDF, validated, each link given its parent joint (a link with two
+/// parents, or a joint from a link to itself, refused).
+fn tree_joints(
+    robot: &urdf_rs::Robot,
+    links: &mut [TreeLink],
+    index: &std::collections::HashMap<&str, usize>,
+) -> Result<Vec<TreeJoint>, TreeProblem> {
+    let mut names = std::collections::HashSet::new();
+    let mut joints = Vec::with_capacity(robot.joints.len());
+    for (ji, j) in robot.joints.iter().enumerate() {
+        if !names.insert(j.name.as_str()) {
+            return Err(TreeProblem::Duplicate("joint", j.name.clone()));
+        }
+        let find = |role, link: &str| {
+            index
+                .get(link)
+                .copied()
+                .ok_or_else(|| TreeProblem::UnknownLink {
+                    joint: j.name.clone(),
+                    role,
+                    link: link.to_string(),
+                })
+        };
+        let parent = find("parent", &j.parent.link)?;
+        let child = find("child", &j.child.link)?;
+        if parent == child {
+            return Err(TreeProblem::NotATree(format!(
+                "joint `{}` connects link `{}` to itself",
+                j.name, j.parent.link
+            )));
+        }
+        if let Some(other) = links[child].parent_joint {
+            return Err(TreeProblem::NotATree(format!(
+                "link `{}` is the child of both `{}` and `{}`",
+                j.child.link, robot.joints[other].name, j.name
+            )));
+        }
+        links[child].parent_joint = Some(ji);
+        let kind = joint_kind(&j.joint_type);
+        let limits = joint_limits(j, &kind)?;
+        let (axis, damping, friction) = joint_axis_and_dynamics(j, &kind)?;
+        joints.push(TreeJoint {
+            name: j.name.clone(),
+            kind,
+            parent,
+            child,
+            origin: pose(&j.origin),
+            axis,
+            limits,
+            damping,
+            friction,
+        });
+    }
+    Ok(joints)
+}
+
+/// The one root link, and the joints in breadth-first order from it; a link not reached
+/// sits on a loop.
+fn root_and_order(
+    links: &[TreeLink],
+    joints: &[TreeJoint],
+) -> Result<(usize, Vec<usize>), TreeProblem> {
+    let roots: Vec<usize> = (0..links.len())
+        .filter(|&i| links[i].parent_joint.is_none())
+        .collect();
+    let root = match roots.as_slice() {
+        [r] => *r,
+        [] => {
+            return Err(TreeProblem::NotATree(
+                "every link has a parent (a loop)".into(),
+            ));
+        }
+        many => {
+            let names: Vec<_> = many.iter().map(|&i| links[i].name.as_str()).collect();
+            return Err(TreeProblem::NotATree(format!(
+                "{} root links ({}); a robot has exactly one",
+                many.len(),
+                names.join(", ")
+            )));
+        }
+    };
+    let mut order = Vec::with_capacity(joints.len());
+    let mut frontier = vec![root];
+    let mut reached = vec![false; links.len()];
+    reached[root] = true;
+    while let Some(link) = frontier.pop() {
+        for (ji, j) in joints.iter().enumerate() {
+            if j.parent == link && !reached[j.child] {
+                reached[j.child] = true;
+                order.push(ji);
+                frontier.push(j.child);
+            }
+        }
+    }
+    if let Some(lost) = reached.iter().position(|r| !r) {
+        return Err(TreeProblem::NotATree(format!(
+            "link `{}` is not connected to the root `{}`",
+            links[lost].name, links[root].name
+        )));
+    }
+    Ok((root, order))
+}
+
 impl KinematicTree {
     /// Builds and validates the tree of a parsed URDF.
     pub(crate) fn build(robot: &urdf_rs::Robot) -> Result<Self, TreeProblem> {
         if robot.links.is_empty() {
             return Err(TreeProblem::NoLinks);
         }
-        let mut index = std::collections::HashMap::new();
-        let mut links = Vec::with_capacity(robot.links.len());
-        for (i, l) in robot.links.iter().enumerate() {
-            if index.insert(l.name.as_str(), i).is_some() {
-                return Err(TreeProblem::Duplicate("link", l.name.clone()));
-            }
-            geometry(l)?;
-            links.push(TreeLink {
-                name: l.name.clone(),
-                parent_joint: None,
-                inertial: inertial(l)?,
-                visuals: l.visual.len(),
-                collisions: l.collision.len(),
-            });
-        }
-        let mut joint_names = std::collections::HashSet::new();
-        let mut joints = Vec::with_capacity(robot.joints.len());
-        for (ji, j) in robot.joints.iter().enumerate() {
-            if !joint_names.insert(j.name.as_str()) {
-                return Err(TreeProblem::Duplicate("joint", j.name.clone()));
-            }
-            let find = |role, link: &str| {
-                index
-                    .get(link)
-                    .copied()
-                    .ok_or_else(|| TreeProblem::UnknownLink {
-                        joint: j.name.clone(),
-                        role,
-                        link: link.to_string(),
-                    })
-            };
-            let parent = find("parent", &j.parent.link)?;
-            let child = find("child", &j.child.link)?;
-            if parent == child {
-                return Err(TreeProblem::NotATree(format!(
-                    "joint `{}` connects link `{}` to itself",
-                    j.name, j.parent.link
-                )));
-            }
-            if let Some(other) = links[child].parent_joint {
-                return Err(TreeProblem::NotATree(format!(
-                    "link `{}` is the child of both `{}` and `{}`",
-                    j.child.link, robot.joints[other].name, j.name
-                )));
-            }
-            links[child].parent_joint = Some(ji);
-            let kind = match j.joint_type {
-                urdf_rs::JointType::Revolute => JointKind::Revolute,
-                urdf_rs::JointType::Continuous => JointKind::Continuous,
-                urdf_rs::JointType::Prismatic => JointKind::Prismatic,
-                urdf_rs::JointType::Fixed => JointKind::Fixed,
-                urdf_rs::JointType::Floating => JointKind::Other("floating".into()),
-                urdf_rs::JointType::Planar => JointKind::Other("planar".into()),
-                urdf_rs::JointType::Spherical => JointKind::Other("spherical".into()),
-            };
-            let lim = &j.limit;
-            for (field, v) in [("limit lower", lim.lower), ("limit upper", lim.upper)] {
-                check_value("joint", &j.name, field, v, true, "a finite number")?;
-            }
-            check_value(
-                "joint",
-                &j.name,
-                "limit effort",
-                lim.effort,
-                lim.effort >= 0.0,
-                "an effort >= 0",
-            )?;
-            check_value(
-                "joint",
-                &j.name,
-                "limit velocity",
-                lim.velocity,
-                lim.velocity >= 0.0,
-                "a velocity >= 0",
-            )?;
-            let limits = match kind {
-                JointKind::Revolute | JointKind::Prismatic => {
-                    if lim.lower > lim.upper {
-                        return Err(TreeProblem::JointLimits {
-                            joint: j.name.clone(),
-                            lower: lim.lower,
-                            upper: lim.upper,
-                        });
-                    }
-                    JointLimits {
-                        lower: lim.lower,
-                        upper: lim.upper,
-                        effort: lim.effort,
-                        velocity: lim.velocity,
-                    }
-                }
-                _ => JointLimits {
-                    lower: f64::NEG_INFINITY,
-                    upper: f64::INFINITY,
-                    effort: lim.effort,
-                    velocity: lim.velocity,
-                },
-            };
-            let a = Vector3::from(j.axis.xyz.0);
-            if kind.is_movable() && !(a.iter().all(|v| v.is_finite()) && a.norm() > 1e-9) {
-                return Err(TreeProblem::InvalidValue {
-                    element: "joint",
-                    name: j.name.clone(),
-                    field: "axis norm",
-                    value: a.norm(),
-                    expected: "a non-zero finite axis",
-                });
-            }
-            let axis = Unit::try_new(a, 1e-12).unwrap_or(Vector3::x_axis());
-            let (damping, friction) = j
-                .dynamics
-                .as_ref()
-                .map(|d| (d.damping, d.friction))
-                .unwrap_or((0.0, 0.0));
-            check_value(
-                "joint",
-                &j.name,
-                "dynamics damping",
-                damping,
-                damping >= 0.0,
-                "a damping >= 0",
-            )?;
-            check_value(
-                "joint",
-                &j.name,
-                "dynamics friction",
-                friction,
-                friction >= 0.0,
-                "a friction >= 0",
-            )?;
-            joints.push(TreeJoint {
-                name: j.name.clone(),
-                kind,
-                parent,
-                child,
-                origin: pose(&j.origin),
-                axis,
-                limits,
-                damping,
-                friction,
-            });
-        }
-        let roots: Vec<usize> = (0..links.len())
-            .filter(|&i| links[i].parent_joint.is_none())
-            .collect();
-        let root = match roots.as_slice() {
-            [r] => *r,
-            [] => {
-                return Err(TreeProblem::NotATree(
-                    "every link has a parent (a loop)".into(),
-                ));
-            }
-            many => {
-                let names: Vec<_> = many.iter().map(|&i| links[i].name.as_str()).collect();
-                return Err(TreeProblem::NotATree(format!(
-                    "{} root links ({}); a robot has exactly one",
-                    many.len(),
-                    names.join(", ")
-                )));
-            }
-        };
-        // Breadth-first order from the root; a link not reached sits on a loop.
-        let mut order = Vec::with_capacity(joints.len());
-        let mut frontier = vec![root];
-        let mut reached = vec![false; links.len()];
-        reached[root] = true;
-        while let Some(link) = frontier.pop() {
-            for (ji, j) in joints.iter().enumerate() {
-                if j.parent == link && !reached[j.child] {
-                    reached[j.child] = true;
-                    order.push(ji);
-                    frontier.push(j.child);
-                }
-            }
-        }
-        if let Some(lost) = reached.iter().position(|r| !r) {
-            return Err(TreeProblem::NotATree(format!(
-                "link `{}` is not connected to the root `{}`",
-                links[lost].name, links[root].name
-            )));
-        }
+        let (mut links, index) = tree_links(robot)?;
+        let joints = tree_joints(robot, &mut links, &index)?;
+        let (root, order) = root_and_order(&links, &joints)?;
         Ok(Self {
             name: robot.name.clone(),
             links,

@@ -225,60 +225,66 @@ fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
     (ty, backend)
 }
 
-impl Renderer {
-    /// Picks an adapter (a real GPU first, then software; `WGPU_BACKEND` restricts the
-    /// backends) and builds the pipelines.
-    pub fn new(config: RendererConfig) -> Result<Self, RenderError> {
-        // WGPU_BACKEND restricts the backends; otherwise the primary backends (Vulkan, Metal,
-        // DX12) are searched first and GL only when they offer nothing (probing GL looks for
-        // display servers, which a headless machine does not have).
-        let from_env = wgpu::Backends::from_env();
-        let tries = match from_env {
-            Some(b) => vec![b],
-            None => vec![wgpu::Backends::PRIMARY, wgpu::Backends::GL],
-        };
-        let mut found = None;
-        for backends in &tries {
-            let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-            descriptor.backends = *backends;
-            let instance = wgpu::Instance::new(descriptor);
-            let mut adapters = pollster::block_on(instance.enumerate_adapters(*backends));
-            adapters.sort_by_key(|a| rank(&a.get_info()));
-            if let Some(a) = adapters.into_iter().next() {
-                found = Some(a);
-                break;
-            }
+/// The adapter to render on: a real GPU first, then software. `WGPU_BACKEND` restricts the
+/// backends; otherwise the primary backends (Vulkan, Metal, DX12) are searched first and GL
+/// only when they offer nothing (probing GL looks for display servers, which a headless
+/// machine does not have).
+fn pick_adapter() -> Result<wgpu::Adapter, RenderError> {
+    let tries = match wgpu::Backends::from_env() {
+        Some(b) => vec![b],
+        None => vec![wgpu::Backends::PRIMARY, wgpu::Backends::GL],
+    };
+    for backends in &tries {
+        let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        descriptor.backends = *backends;
+        let instance = wgpu::Instance::new(descriptor);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(*backends));
+        adapters.sort_by_key(|a| rank(&a.get_info()));
+        if let Some(a) = adapters.into_iter().next() {
+            return Ok(a);
         }
-        let Some(adapter) = found else {
-            let all = tries.iter().fold(wgpu::Backends::empty(), |a, b| a | *b);
-            return Err(RenderError::NoAdapter {
-                backends: format!("{all:?}"),
-                env: std::env::var("WGPU_BACKEND").unwrap_or_else(|_| "(unset)".into()),
-            });
-        };
-        let info = adapter.get_info();
-        let summary = AdapterSummary {
-            name: info.name.clone(),
-            backend: info.backend.to_str().to_string(),
-            device_type: format!("{:?}", info.device_type),
-        };
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("dpl-sim renderer"),
-            required_features: wgpu::Features::empty(),
-            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
-            ..Default::default()
-        }))
-        .map_err(|e| RenderError::Device {
-            adapter: summary.name.clone(),
-            message: e.to_string(),
-        })?;
-        let msaa = if config.msaa >= 4 { 4 } else { 1 };
-        let config = RendererConfig { msaa, ..config };
+    }
+    let all = tries.iter().fold(wgpu::Backends::empty(), |a, b| a | *b);
+    Err(RenderError::NoAdapter {
+        backends: format!("{all:?}"),
+        env: std::env::var("WGPU_BACKEND").unwrap_or_else(|_| "(unset)".into()),
+    })
+}
 
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("scene shader"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
-        });
+/// The device and queue of `adapter`, and what to report about it.
+fn open_device(
+    adapter: &wgpu::Adapter,
+) -> Result<(AdapterSummary, wgpu::Device, wgpu::Queue), RenderError> {
+    let info = adapter.get_info();
+    let summary = AdapterSummary {
+        name: info.name.clone(),
+        backend: info.backend.to_str().to_string(),
+        device_type: format!("{:?}", info.device_type),
+    };
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("dpl-sim renderer"),
+        required_features: wgpu::Features::empty(),
+        required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+        ..Default::default()
+    }))
+    .map_err(|e| RenderError::Device {
+        adapter: summary.name.clone(),
+        message: e.to_string(),
+    })?;
+    Ok((summary, device, queue))
+}
+
+/// The bind group layouts: the scene pass's globals (uniforms, shadow map, comparison
+/// sampler), the shadow pass's (uniforms only: it renders into the shadow map, so it must
+/// not bind it), and the per-batch object uniforms.
+struct Layouts {
+    scene: wgpu::BindGroupLayout,
+    shadow: wgpu::BindGroupLayout,
+    objects: wgpu::BindGroupLayout,
+}
+
+impl Layouts {
+    fn new(device: &wgpu::Device) -> Self {
         let globals_entry = wgpu::BindGroupLayoutEntry {
             binding: 0,
             visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
@@ -289,7 +295,7 @@ impl Renderer {
             },
             count: None,
         };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        let scene = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("globals"),
             entries: &[
                 globals_entry,
@@ -311,7 +317,7 @@ impl Renderer {
                 },
             ],
         });
-        let objects_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        let objects = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("objects"),
             entries: &[wgpu::BindGroupLayoutEntry {
                 binding: 0,
@@ -324,90 +330,114 @@ impl Renderer {
                 count: None,
             }],
         });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("scene"),
-            bind_group_layouts: &[Some(&layout), Some(&objects_layout)],
-            immediate_size: 0,
-        });
-        let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32];
-        let buffers = [Some(wgpu::VertexBufferLayout {
-            array_stride: std::mem::size_of::<mesh::Vertex>() as u64,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &vertex_attrs,
-        })];
-        let primitive = wgpu::PrimitiveState {
-            cull_mode: None,
-            ..Default::default()
-        };
-        let colour_targets = [Some(COLOR_FORMAT.into())];
-        // Both passes draw the same vertices; they differ in entry points, targets, bias.
-        let pipeline =
-            |label, layout: &wgpu::PipelineLayout, vertex_entry, fragment, bias, count| {
-                device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                    label: Some(label),
-                    layout: Some(layout),
-                    vertex: wgpu::VertexState {
-                        module: &shader,
-                        entry_point: Some(vertex_entry),
-                        compilation_options: Default::default(),
-                        buffers: &buffers,
-                    },
-                    primitive,
-                    depth_stencil: Some(wgpu::DepthStencilState {
-                        format: DEPTH_FORMAT,
-                        depth_write_enabled: Some(true),
-                        depth_compare: Some(wgpu::CompareFunction::Less),
-                        stencil: Default::default(),
-                        bias,
-                    }),
-                    multisample: wgpu::MultisampleState {
-                        count,
-                        ..Default::default()
-                    },
-                    fragment,
-                    multiview_mask: None,
-                    cache: None,
-                })
-            };
-        let scene_pipeline = pipeline(
-            "scene",
-            &pipeline_layout,
-            "vs_main",
-            Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &colour_targets,
-            }),
-            wgpu::DepthBiasState::default(),
-            msaa,
-        );
-        // The shadow pass renders into the shadow map, so it must not bind it: its own
-        // layout holds the globals only.
-        let shadow_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        let shadow = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("shadow globals"),
             entries: &[globals_entry],
         });
-        let shadow_pipeline_layout =
-            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("shadow"),
-                bind_group_layouts: &[Some(&shadow_layout), Some(&objects_layout)],
-                immediate_size: 0,
-            });
-        let shadow_bias = wgpu::DepthBiasState {
-            constant: 2,
-            slope_scale: 2.0,
-            clamp: 0.0,
-        };
-        let shadow_pipeline = pipeline(
-            "shadow",
-            &shadow_pipeline_layout,
-            "vs_shadow",
-            None,
-            shadow_bias,
-            1,
-        );
-        let globals = device.create_buffer(&wgpu::BufferDescriptor {
+        Self {
+            scene,
+            shadow,
+            objects,
+        }
+    }
+}
+
+/// The scene pipeline (Lambert shading with shadows, `msaa` samples) and the shadow
+/// pipeline (depth only, biased). Both draw the same vertices.
+fn pipelines(
+    device: &wgpu::Device,
+    layouts: &Layouts,
+    msaa: u32,
+) -> (wgpu::RenderPipeline, wgpu::RenderPipeline) {
+    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("scene shader"),
+        source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+    });
+    let layout = |label, globals: &wgpu::BindGroupLayout| {
+        device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(label),
+            bind_group_layouts: &[Some(globals), Some(&layouts.objects)],
+            immediate_size: 0,
+        })
+    };
+    let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32];
+    let buffers = [Some(wgpu::VertexBufferLayout {
+        array_stride: std::mem::size_of::<mesh::Vertex>() as u64,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &vertex_attrs,
+    })];
+    let colour_targets = [Some(COLOR_FORMAT.into())];
+    let pipeline = |label, layout: &wgpu::PipelineLayout, vertex_entry, fragment, bias, count| {
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(label),
+            layout: Some(layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some(vertex_entry),
+                compilation_options: Default::default(),
+                buffers: &buffers,
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias,
+            }),
+            multisample: wgpu::MultisampleState {
+                count,
+                ..Default::default()
+            },
+            fragment,
+            multiview_mask: None,
+            cache: None,
+        })
+    };
+    let scene_fragment = wgpu::FragmentState {
+        module: &shader,
+        entry_point: Some("fs_main"),
+        compilation_options: Default::default(),
+        targets: &colour_targets,
+    };
+    let scene = pipeline(
+        "scene",
+        &layout("scene", &layouts.scene),
+        "vs_main",
+        Some(scene_fragment),
+        wgpu::DepthBiasState::default(),
+        msaa,
+    );
+    let shadow_bias = wgpu::DepthBiasState {
+        constant: 2,
+        slope_scale: 2.0,
+        clamp: 0.0,
+    };
+    let shadow = pipeline(
+        "shadow",
+        &layout("shadow", &layouts.shadow),
+        "vs_shadow",
+        None,
+        shadow_bias,
+        1,
+    );
+    (scene, shadow)
+}
+
+/// The uniforms both passes read, the shadow map, and the two bind groups over them.
+struct GlobalBindings {
+    buffer: wgpu::Buffer,
+    shadow_view: wgpu::TextureView,
+    scene_group: wgpu::BindGroup,
+    shadow_group: wgpu::BindGroup,
+}
+
+impl GlobalBindings {
+    fn new(device: &wgpu::Device, layouts: &Layouts, shadow_map_size: u32) -> Self {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("globals"),
             size: std::mem::size_of::<Globals>() as u64,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
@@ -416,8 +446,8 @@ impl Renderer {
         let shadow_texture = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("shadow map"),
             size: wgpu::Extent3d {
-                width: config.shadow_map_size,
-                height: config.shadow_map_size,
+                width: shadow_map_size,
+                height: shadow_map_size,
                 depth_or_array_layers: 1,
             },
             mip_level_count: 1,
@@ -437,13 +467,13 @@ impl Renderer {
             compare: Some(wgpu::CompareFunction::LessEqual),
             ..Default::default()
         });
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        let scene_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("globals"),
-            layout: &layout,
+            layout: &layouts.scene,
             entries: &[
                 wgpu::BindGroupEntry {
                     binding: 0,
-                    resource: globals.as_entire_binding(),
+                    resource: buffer.as_entire_binding(),
                 },
                 wgpu::BindGroupEntry {
                     binding: 1,
@@ -455,15 +485,35 @@ impl Renderer {
                 },
             ],
         });
-        let shadow_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        let shadow_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("shadow globals"),
-            layout: &shadow_layout,
+            layout: &layouts.shadow,
             entries: &[wgpu::BindGroupEntry {
                 binding: 0,
-                resource: globals.as_entire_binding(),
+                resource: buffer.as_entire_binding(),
             }],
         });
-        let (objects, objects_group) = Self::objects_buffer(&device, &objects_layout, 1);
+        Self {
+            buffer,
+            shadow_view,
+            scene_group,
+            shadow_group,
+        }
+    }
+}
+
+impl Renderer {
+    /// Picks an adapter (a real GPU first, then software; `WGPU_BACKEND` restricts the
+    /// backends) and builds the pipelines.
+    pub fn new(config: RendererConfig) -> Result<Self, RenderError> {
+        let adapter = pick_adapter()?;
+        let (summary, device, queue) = open_device(&adapter)?;
+        let msaa = if config.msaa >= 4 { 4 } else { 1 };
+        let config = RendererConfig { msaa, ..config };
+        let layouts = Layouts::new(&device);
+        let (scene_pipeline, shadow_pipeline) = pipelines(&device, &layouts, msaa);
+        let globals = GlobalBindings::new(&device, &layouts, config.shadow_map_size);
+        let (objects, objects_group) = Self::objects_buffer(&device, &layouts.objects, 1);
         Ok(Self {
             config,
             adapter: summary,
@@ -471,11 +521,11 @@ impl Renderer {
             queue,
             scene_pipeline,
             shadow_pipeline,
-            globals,
-            bind_group,
-            shadow_bind_group,
-            shadow_view,
-            objects_layout,
+            globals: globals.buffer,
+            bind_group: globals.scene_group,
+            shadow_bind_group: globals.shadow_group,
+            shadow_view: globals.shadow_view,
+            objects_layout: layouts.objects,
             objects,
             objects_group,
             object_batches: 1,
@@ -680,9 +730,28 @@ impl Renderer {
     pub fn render(&mut self, world: &World, camera: &Camera) -> Result<Frame, RenderError> {
         camera.validate()?;
         self.ensure_targets(camera.width, camera.height);
+        self.gather_objects(world);
+        self.ensure_geometry();
+        self.write_uniforms(camera);
+        let (Some(targets), Some(geometry)) = (self.targets.as_ref(), self.geometry.as_ref())
+        else {
+            return Err(RenderError::Readback("no render targets".into()));
+        };
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
+        self.shadow_pass(&mut encoder, geometry);
+        self.scene_pass(&mut encoder, targets, geometry);
+        copy_to_readback(&mut encoder, targets);
+        self.queue.submit([encoder.finish()]);
+        self.read_back(targets)
+    }
 
-        // Objects: every visible collider in the collider set's (deterministic) order,
-        // then the visual attachments in insertion order.
+    /// Queues every visible collider in the collider set's (deterministic) order, then the
+    /// visual attachments in insertion order.
+    fn gather_objects(&mut self, world: &World) {
         self.scratch.clear();
         self.keys.clear();
         let physics = world.physics();
@@ -701,8 +770,11 @@ impl Renderer {
             let pose = body.position() * a.local_pose;
             self.push_object(&a.shape, &pose, a.material);
         }
-        self.ensure_geometry();
-        // Objects padded to whole batches: batch k sits at k × BATCH_BYTES.
+    }
+
+    /// Uploads the objects (padded to whole batches: batch k sits at k × BATCH_BYTES) and
+    /// the camera's and the light's uniforms.
+    fn write_uniforms(&mut self, camera: &Camera) {
         let padded = self.scratch.len().div_ceil(BATCH).max(1) * BATCH;
         self.scratch.resize(padded, Object::zeroed());
         self.queue
@@ -716,87 +788,66 @@ impl Renderer {
         };
         self.queue
             .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
+    }
 
-        let (Some(targets), Some(geometry)) = (self.targets.as_ref(), self.geometry.as_ref())
-        else {
-            return Err(RenderError::Readback("no render targets".into()));
-        };
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("frame"),
-            });
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("shadow pass"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.shadow_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
+    fn shadow_pass(&self, encoder: &mut wgpu::CommandEncoder, geometry: &Geometry) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("shadow pass"),
+            color_attachments: &[],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.shadow_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Store,
                 }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.shadow_pipeline);
-            pass.set_bind_group(0, &self.shadow_bind_group, &[]);
-            draw_batches(&mut pass, geometry, &self.objects_group);
-        }
-        {
-            let [r, g, b] = self.config.background;
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("scene pass"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &targets.color,
-                    depth_slice: None,
-                    resolve_target: targets.resolve.as_ref(),
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &targets.depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.scene_pipeline);
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            draw_batches(&mut pass, geometry, &self.objects_group);
-        }
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &targets.resolve_texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &targets.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(targets.padded_row),
-                    rows_per_image: Some(targets.height),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.shadow_pipeline);
+        pass.set_bind_group(0, &self.shadow_bind_group, &[]);
+        draw_batches(&mut pass, geometry, &self.objects_group);
+    }
+
+    fn scene_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        targets: &Targets,
+        geometry: &Geometry,
+    ) {
+        let [r, g, b] = self.config.background;
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("scene pass"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &targets.color,
+                depth_slice: None,
+                resolve_target: targets.resolve.as_ref(),
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                    store: wgpu::StoreOp::Store,
                 },
-            },
-            wgpu::Extent3d {
-                width: targets.width,
-                height: targets.height,
-                depth_or_array_layers: 1,
-            },
-        );
-        self.queue.submit([encoder.finish()]);
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &targets.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.scene_pipeline);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        draw_batches(&mut pass, geometry, &self.objects_group);
+    }
+
+    /// Waits for the frame and copies its rows out of the padded readback buffer as RGB.
+    fn read_back(&self, targets: &Targets) -> Result<Frame, RenderError> {
         let slice = targets.readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -823,4 +874,29 @@ impl Renderer {
         targets.readback.unmap();
         Ok(Frame::new(targets.width, targets.height, rgb))
     }
+}
+
+/// Copies the resolved colour into the readback buffer.
+fn copy_to_readback(encoder: &mut wgpu::CommandEncoder, targets: &Targets) {
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture: &targets.resolve_texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &targets.readback,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(targets.padded_row),
+                rows_per_image: Some(targets.height),
+            },
+        },
+        wgpu::Extent3d {
+            width: targets.width,
+            height: targets.height,
+            depth_or_array_layers: 1,
+        },
+    );
 }
