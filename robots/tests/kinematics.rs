@@ -18,7 +18,43 @@ fn rot_err(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
     (a * b.inverse()).angle()
 }
 
-/// The reference table of `panda-facts.md` (TCP position; orientation where given).
+/// Franka's published Denavit–Hartenberg parameters of the Panda, in Craig's (modified)
+/// convention: `(a, d, alpha)` per joint, θ = q. Source: Franka Control Interface
+/// documentation, "Robot and interface specifications → Denavit–Hartenberg parameters"
+/// (frankaemika.github.io/docs/control_parameters.html). The flange sits d = 0.107 m along
+/// joint 7's z; the hand is turned −π/4 about the flange's z, and its tool centre point
+/// (between the fingertips) is 0.1034 m further along z (Franka Hand datasheet).
+const DH: [(f64, f64, f64); 7] = [
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -std::f64::consts::FRAC_PI_2),
+    (0.0, 0.316, std::f64::consts::FRAC_PI_2),
+    (0.0825, 0.0, std::f64::consts::FRAC_PI_2),
+    (-0.0825, 0.384, -std::f64::consts::FRAC_PI_2),
+    (0.0, 0.0, std::f64::consts::FRAC_PI_2),
+    (0.088, 0.0, std::f64::consts::FRAC_PI_2),
+];
+const FLANGE_D: f64 = 0.107;
+const TCP_D: f64 = 0.1034;
+
+/// The TCP pose from the DH table: Π Rx(α) Tx(a) Rz(θ) Tz(d), then flange, hand, TCP.
+/// The URDF describes the arm with joint origins instead; the two must agree.
+fn dh_tcp(q: &[f64]) -> Isometry3<f64> {
+    let mut t = Isometry3::identity();
+    for ((a, d, alpha), theta) in DH.iter().zip(q) {
+        t = t
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), *alpha)
+            * Translation3::new(*a, 0.0, 0.0)
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), *theta)
+            * Translation3::new(0.0, 0.0, *d);
+    }
+    t * Translation3::new(0.0, 0.0, FLANGE_D)
+        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -std::f64::consts::FRAC_PI_4)
+        * Translation3::new(0.0, 0.0, TCP_D)
+}
+
+/// TCP positions at four configurations, computed from Franka's kinematics (the DH table
+/// above; `dh_tcp` must reproduce them too), and the tool pointing straight down at the
+/// ready pose.
 #[test]
 fn fk_matches_reference_configurations() {
     let tree = tree();
@@ -46,6 +82,8 @@ fn fk_matches_reference_configurations() {
             "q = {q:?}: TCP {:?} vs {xyz:?} ({err} m)",
             pose.translation.vector
         );
+        let dh = (dh_tcp(&q).translation.vector - Vector3::from(xyz)).norm();
+        assert!(dh <= 1e-3, "the DH table gives {dh} m off at {q:?}");
     }
     // At the ready pose the tool points straight down: rotation diag(1, -1, -1).
     let ready = tree.chain_fk(&chain, &panda::READY);
@@ -60,23 +98,13 @@ fn fk_matches_reference_configurations() {
     assert!((hand.translation.vector - Vector3::new(0.3069, 0.0, 0.5903)).norm() <= 1e-3);
 }
 
-/// A second FK written out by hand from the kinematics table (Rx/Rz products), compared
-/// with the tree's FK at 100 random configurations.
+/// The URDF's kinematics (joint origins) against Franka's DH parameters (a different
+/// description of the same arm) at 100 random configurations within the joint limits.
 #[test]
-fn fk_matches_hand_multiplied_transforms() {
+fn fk_matches_the_published_dh_parameters() {
     let tree = tree();
     let chain = tree.chain_to(panda::TCP_FRAME).unwrap();
-    let half_pi = std::f64::consts::FRAC_PI_2;
-    // (xyz, roll) of joints 1..7; every joint rotates about its own z.
-    let table: [([f64; 3], f64); 7] = [
-        ([0.0, 0.0, 0.333], 0.0),
-        ([0.0, 0.0, 0.0], -half_pi),
-        ([0.0, -0.316, 0.0], half_pi),
-        ([0.0825, 0.0, 0.0], half_pi),
-        ([-0.0825, 0.384, 0.0], -half_pi),
-        ([0.0, 0.0, 0.0], half_pi),
-        ([0.088, 0.0, 0.0], half_pi),
-    ];
+    // Joint limits (rad), Franka's datasheet.
     let limits = [
         (-2.8973, 2.8973),
         (-1.7628, 1.7628),
@@ -92,17 +120,7 @@ fn fk_matches_hand_multiplied_transforms() {
             .iter()
             .map(|&(lo, hi)| rng.random_range(lo..hi))
             .collect();
-        let mut t = Isometry3::identity();
-        for (i, (xyz, roll)) in table.iter().enumerate() {
-            t = t
-                * Translation3::new(xyz[0], xyz[1], xyz[2])
-                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), *roll)
-                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q[i]);
-        }
-        t = t
-            * Translation3::new(0.0, 0.0, 0.107)
-            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -std::f64::consts::FRAC_PI_4)
-            * Translation3::new(0.0, 0.0, 0.1034);
+        let t = dh_tcp(&q);
         let fk = tree.chain_fk(&chain, &q);
         let dp = (fk.translation.vector - t.translation.vector).norm();
         let dr = rot_err(&fk.rotation, &t.rotation);
@@ -181,7 +199,11 @@ fn ik_unreachable_pose_is_an_error() {
     assert!(err.to_string().contains("did not converge"), "{err}");
 }
 
-/// Gravity torques from the tree at the ready pose equal the published values.
+/// Gravity torques from the tree at the ready pose equal the reference values: the static
+/// torques of Gaz et al.'s identified dynamic model ("Dynamic Identification of the Franka
+/// Emika Panda Robot With Retrieval of Feasible Parameters Using Penalty-Based
+/// Optimization", IEEE RA-L 4(4), 2019: the link masses and centres of mass it identifies,
+/// with the Franka Hand's 0.73 kg), g = 9.81 m/s² along −z.
 #[test]
 fn gravity_torques_match_published_values() {
     let tree = tree();
