@@ -1,6 +1,7 @@
 //! Scenes and cameras of the command line: a task scene at the centre of its placement
 //! square, or the Panda alone on its table; the task camera and a bird's-eye view.
 
+use crate::Error;
 use dpl_robots::panda::Panda;
 use dpl_sim::World;
 use dpl_sim::render::Camera;
@@ -60,7 +61,7 @@ impl CameraKind {
 }
 
 /// A world with the table and the Panda at `q`, gripper open.
-pub fn panda_on_table(q: &[f64; 7]) -> anyhow::Result<(World, Panda)> {
+pub fn panda_on_table(q: &[f64; 7]) -> Result<(World, Panda), Error> {
     let (mut world, mut panda) = TaskScene::base(0)?;
     panda.teleport(world.physics_mut(), q, dpl_robots::panda::MAX_WIDTH)?;
     Ok((world, panda))
@@ -68,7 +69,7 @@ pub fn panda_on_table(q: &[f64; 7]) -> anyhow::Result<(World, Panda)> {
 
 /// A task's scene with its props at the centre of the placement square and the Panda at
 /// `q`.
-pub fn task_scene(task: &dyn Task, q: &[f64; 7]) -> anyhow::Result<TaskScene> {
+pub fn task_scene(task: &dyn Task, q: &[f64; 7]) -> Result<TaskScene, Error> {
     let centre = Placement {
         dx: 0.0,
         dy: 0.0,

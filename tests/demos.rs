@@ -56,8 +56,14 @@ fn demos_check_reports_json() {
     assert_eq!(v["task"], "door");
     assert_eq!(v["trials"], 3);
     assert_eq!(v["per_trial"].as_array().unwrap().len(), 3);
-    let rate = v["success_rate"].as_f64().unwrap();
-    assert!((rate - v["successes"].as_f64().unwrap() / 3.0).abs() < 1e-12);
+    // The demonstrator opens the door at every placement (36 of 36 at seed 1, the
+    // default: `tasks/tests/demonstrator.rs`), so at these three too.
+    assert_eq!(v["successes"], 3, "{v}");
+    assert_eq!(v["success_rate"], 1.0);
+    for t in v["per_trial"].as_array().unwrap() {
+        assert_eq!(t["success"], true, "{t}");
+        assert!(t["progress"].as_f64().unwrap() >= 0.5, "door angle {t}");
+    }
 }
 
 #[test]

@@ -7,8 +7,10 @@
 use dpl_model::Variant;
 use dpl_model::burn::prelude::Device;
 use dpl_sim::render::{Renderer, RendererConfig};
-use dpl_testbed::eval::{EvalOptions, evaluate};
-use dpl_testbed::training::{ConfigSources, TrainOptions, load_run, train};
+use dpl_testbed::closed_loop::eval::{EvalOptions, evaluate};
+use dpl_testbed::pipeline::training::{TrainOptions, train};
+use dpl_testbed::run::config::ConfigSources;
+use dpl_testbed::run::load_run;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -28,7 +30,7 @@ fn pipeline(root: &Path, threads: usize) -> (BTreeMap<String, Vec<u8>>, Vec<Vec<
         let data = root.join("data");
         let task = dpl_tasks::task(TASK).unwrap();
         let mut renderer = Renderer::new(RendererConfig::default()).unwrap();
-        dpl_testbed::datasets::generate_dataset(
+        dpl_testbed::pipeline::datasets::generate_dataset(
             task.as_ref(),
             3,
             11,

@@ -1,25 +1,33 @@
 //! The self-contained evaluation: the quick pipeline at reduced size, end to end — scripted
 //! demonstrations, a short training run, closed-loop trials — with the paper's metrics, and
-//! a trained model that tracks the demonstrated motion better than an untrained one.
-//! Also: determinism and thread-count independence of rollouts, and clear errors.
+//! a trained model that does the task better than an untrained one at the same placements
+//! (it pulls the drawer farther, and tracks the demonstrated motion closer). Also: shared
+//! references, thread-count independence of rollouts, and clear errors.
 
 #![allow(clippy::unwrap_used)]
 
 use dpl_model::burn::prelude::Device;
 use dpl_model::{Checkpoint, DplConfig, TaskMetadata, TrainConfig, Trainer, Variant};
 use dpl_sim::render::{Renderer, RendererConfig};
-use dpl_testbed::eval::{EvalOptions, EvalReport, evaluate};
-use dpl_testbed::training::{ConfigSources, TrainOptions, load_run, load_split, train};
+use dpl_testbed::closed_loop::eval::{EvalOptions, EvalReport, evaluate};
+use dpl_testbed::pipeline::training::{TrainOptions, load_split, train};
+use dpl_testbed::run::config::ConfigSources;
+use dpl_testbed::run::load_run;
 use std::path::Path;
 mod common;
 use common::fails;
 
 const TASK: &str = "drawer";
+/// Closed-loop trials per model.
+const TRIALS: usize = 4;
+/// How much farther (m) the trained model must pull the drawer, on average, than the
+/// untrained one.
+const MIN_EXTRA_TRAVEL: f64 = 0.01;
 
 fn dataset(dir: &Path) {
     let task = dpl_tasks::task(TASK).unwrap();
     let mut renderer = Renderer::new(RendererConfig::default()).unwrap();
-    dpl_testbed::datasets::generate_dataset(
+    dpl_testbed::pipeline::datasets::generate_dataset(
         task.as_ref(),
         6,
         0,
@@ -79,7 +87,8 @@ fn check_shape(r: &EvalReport, trials: usize) {
 /// hysteresis, episode end), succeed — so a model that imitated them perfectly would too.
 #[test]
 fn scripted_commands_replayed_at_the_model_rate_do_every_task() {
-    use dpl_testbed::rollout::{CommandReplay, RolloutOptions, rollout};
+    use dpl_testbed::closed_loop::controller::CommandReplay;
+    use dpl_testbed::closed_loop::rollout::{RolloutOptions, rollout};
     for task in dpl_tasks::tasks() {
         let name = task.name();
         let placements = task.placements().unwrap().evaluation(3, 5, 1.0);
@@ -109,16 +118,18 @@ fn scripted_commands_replayed_at_the_model_rate_do_every_task() {
     }
 }
 
-#[test]
-fn quick_pipeline_end_to_end_beats_an_untrained_model() {
-    let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    dataset(&data);
-    let run = tmp.path().join("run");
+/// The drawer's mean travel (m) at the end of a report's trials.
+fn mean_progress(r: &EvalReport) -> f64 {
+    r.trials.iter().map(|t| t.progress).sum::<f64>() / r.trials.len() as f64
+}
+
+/// Trains model (iii) on `data` for 60 epochs into `run` (the quick profile's batch and
+/// learning rate).
+fn train_quick(data: &Path, run: &Path) {
     let summary = train(
         &TrainOptions {
-            data: data.clone(),
-            out: run.clone(),
+            data: data.to_path_buf(),
+            out: run.to_path_buf(),
             sources: ConfigSources {
                 variant: Some(Variant::SensoryUnion),
                 epochs: Some(60),
@@ -136,24 +147,75 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
     )
     .unwrap();
     assert_eq!(summary.epochs, 60);
+}
+
+#[test]
+fn quick_pipeline_end_to_end_beats_an_untrained_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    dataset(&data);
+    let run = tmp.path().join("run");
+    train_quick(&data, &run);
     let trained = load_run(&run).unwrap();
     let options = EvalOptions {
-        trials: 2,
+        trials: TRIALS,
         seed: 5,
         pca_dir: Some(tmp.path().to_path_buf()),
         ..EvalOptions::default()
     };
     let ours = evaluate(&trained, TASK, &options).unwrap();
-    check_shape(&ours, 2);
+    check_shape(&ours, TRIALS);
     assert_eq!(ours.pca.len(), 5, "(iii): four sensory cells and the union");
-    assert!(tmp.path().join("pca_iii_union.png").exists());
-    // References computed beforehand (shared by the models of `dpl reproduce`) give the
-    // same report; references for other placements are not used.
+    assert!(tmp.path().join("pca_drawer_iii.png").exists());
+    let baseline = evaluate(&untrained(&data, tmp.path()), TASK, &options).unwrap();
+    check_shape(&baseline, TRIALS);
+    let (p_ours, p_base) = (mean_progress(&ours), mean_progress(&baseline));
+    let travels = |r: &EvalReport| {
+        r.trials
+            .iter()
+            .map(|t| format!("{:.4}", t.progress))
+            .collect::<Vec<_>>()
+    };
+    eprintln!(
+        "per trial: trained {:?}, untrained {:?}",
+        travels(&ours),
+        travels(&baseline)
+    );
+    eprintln!(
+        "drawer travel trained {p_ours:.4} m vs untrained {p_base:.4} m ({} vs {} successes); tracking error {:.3} vs {:.3} rad",
+        ours.successes, baseline.successes, ours.tracking_error.mean, baseline.tracking_error.mean
+    );
+    // The closed loop itself: at the same placements the trained model pulls the drawer
+    // farther out than the untrained one, and follows the demonstrated motion closer.
+    assert!(
+        p_ours > p_base + MIN_EXTRA_TRAVEL,
+        "trained {p_ours:.4} m, untrained {p_base:.4} m"
+    );
+    assert!(ours.successes >= baseline.successes);
+    assert!(
+        ours.tracking_error.mean < 0.8 * baseline.tracking_error.mean,
+        "trained {:.3} rad, untrained {:.3} rad",
+        ours.tracking_error.mean,
+        baseline.tracking_error.mean
+    );
+    shared_references_give_the_same_report(&trained, &options, &ours);
+    the_thread_count_does_not_matter(&trained, &options, &ours);
+    bad_input_is_refused(&run, tmp.path());
+}
+
+/// References computed beforehand (shared by the models of `dpl reproduce`) give the same
+/// report; references for other placements are not used.
+fn shared_references_give_the_same_report(
+    trained: &Checkpoint,
+    options: &EvalOptions,
+    ours: &EvalReport,
+) {
     let shared = std::sync::Arc::new(
-        dpl_testbed::eval::references(TASK, &options, trained.meta.task.control_hz).unwrap(),
+        dpl_testbed::closed_loop::eval::references(TASK, options, trained.meta.task.control_hz)
+            .unwrap(),
     );
     let with_shared = evaluate(
-        &trained,
+        trained,
         TASK,
         &EvalOptions {
             references: Some(std::sync::Arc::clone(&shared)),
@@ -168,7 +230,7 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
         ..options.clone()
     };
     let mismatched = evaluate(
-        &trained,
+        trained,
         TASK,
         &EvalOptions {
             references: Some(shared),
@@ -176,8 +238,8 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
         },
     )
     .unwrap();
-    let fresh = evaluate(&trained, TASK, &elsewhere).unwrap();
-    for (a, b) in [(&ours, &with_shared), (&fresh, &mismatched)] {
+    let fresh = evaluate(trained, TASK, &elsewhere).unwrap();
+    for (a, b) in [(ours, &with_shared), (&fresh, &mismatched)] {
         for (x, y) in [
             (a.demo_jerk.mean, b.demo_jerk.mean),
             (a.replay.jerk.mean, b.replay.jerk.mean),
@@ -192,41 +254,23 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
         fresh.demo_jerk.mean.to_bits(),
         ours.demo_jerk.mean.to_bits()
     );
-    let baseline = evaluate(&untrained(&data, tmp.path()), TASK, &options).unwrap();
-    check_shape(&baseline, 2);
-    eprintln!(
-        "tracking error trained {:.3} rad vs untrained {:.3} rad; drawer progress {:.3} vs {:.3}",
-        ours.tracking_error.mean,
-        baseline.tracking_error.mean,
-        ours.trials.iter().map(|t| t.progress).sum::<f64>(),
-        baseline.trials.iter().map(|t| t.progress).sum::<f64>()
-    );
-    assert!(
-        ours.tracking_error.mean < 0.8 * baseline.tracking_error.mean,
-        "trained {:.3} rad, untrained {:.3} rad",
-        ours.tracking_error.mean,
-        baseline.tracking_error.mean
-    );
+}
 
-    // Deterministic, and independent of the number of threads.
-    let one = evaluate(
-        &trained,
-        TASK,
-        &EvalOptions {
-            threads: Some(1),
+/// The same trials on one and on two threads, bit for bit.
+fn the_thread_count_does_not_matter(
+    trained: &Checkpoint,
+    options: &EvalOptions,
+    ours: &EvalReport,
+) {
+    let on = |threads| {
+        let o = EvalOptions {
+            threads: Some(threads),
+            pca_dir: None,
             ..options.clone()
-        },
-    )
-    .unwrap();
-    let two = evaluate(
-        &trained,
-        TASK,
-        &EvalOptions {
-            threads: Some(2),
-            ..options
-        },
-    )
-    .unwrap();
+        };
+        evaluate(trained, TASK, &o).unwrap()
+    };
+    let (one, two) = (on(1), on(2));
     for ((a, b), c) in one.trials.iter().zip(&two.trials).zip(&ours.trials) {
         for (x, y) in [
             (a.jerk, b.jerk),
@@ -237,8 +281,9 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
             assert_eq!(x.to_bits(), y.to_bits(), "trial {}", a.index);
         }
     }
+}
 
-    // Clear errors on bad input.
+fn bad_input_is_refused(run: &Path, tmp: &Path) {
     let r = run.to_str().unwrap();
     fails(
         &["eval", "--run", r, "--task", "door", "--trials", "1"],
@@ -248,7 +293,7 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
         &["eval", "--run", r, "--task", "dishes", "--trials", "1"],
         &["dishes"],
     );
-    let empty = tmp.path().join("empty");
+    let empty = tmp.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     fails(
         &["eval", "--run", empty.to_str().unwrap(), "--task", TASK],

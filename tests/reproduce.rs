@@ -7,7 +7,7 @@
 #![allow(clippy::unwrap_used)]
 
 use dpl_model::Variant;
-use dpl_testbed::reproduce::{Profile, ReproduceOptions, reproduce};
+use dpl_testbed::pipeline::reproduce::{Profile, ReproduceOptions, reproduce};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
@@ -46,7 +46,26 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     let first = run(&a, 2);
     assert!(first.iter().any(|l| l.contains("demos: generating 6")));
+    let report = check_report(&a);
+    check_runs(&a);
+    let (before, selections) = resume_reuses_every_stage(&a, &report);
+    refuse_other_settings(&a);
+    // One training at a time gives the same bytes as two side by side (in the same
+    // directory: a checkpoint records its dataset's path).
+    std::fs::rename(&a, &b).unwrap();
+    run(&a, 1);
+    for ((model, bytes), chosen) in ["i", "iii"].iter().zip(&before).zip(&selections) {
+        assert!(&checkpoint(&a, model) == bytes, "model ({model}) differs");
+        assert!(
+            &selection(&a, model) == chosen,
+            "selection ({model}) differs"
+        );
+    }
+}
 
+/// The report's tables and sections, the figures it shows inline (every linked file
+/// exists), and results.json's settings and intervals; returns the report.
+fn check_report(a: &Path) -> String {
     let report = std::fs::read_to_string(a.join("report.md")).unwrap();
     for needle in [
         "Table II",
@@ -74,14 +93,33 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
             cell["trials"][0].as_u64().unwrap() as usize,
         );
         assert_eq!(n, 2);
-        let (lo, hi) = dpl_testbed::metrics::wilson_interval(k, n);
-        let interval = format!("[{:.0}–{:.0}]", 100.0 * lo, 100.0 * hi);
-        assert!(report.contains(&interval), "no {interval} in:\n{report}");
+        // The Wilson score intervals (z = 1.96) of 0, 1 and 2 successes of 2 trials.
+        let interval = ["[0–66]", "[9–91]", "[34–100]"][k];
+        assert!(report.contains(interval), "no {interval} in:\n{report}");
     }
     assert_eq!(
         results["settings"]["temperature"].as_f64(),
         Some(Profile::Smoke.settings().temperature)
     );
+    let links: Vec<&str> = report
+        .split("](")
+        .skip(1)
+        .filter_map(|rest| rest.split(')').next())
+        .collect();
+    assert_eq!(links.len(), 8, "four figures per model: {links:?}");
+    for link in links {
+        assert!(
+            a.join(link).is_file(),
+            "report.md shows {link}, which is missing"
+        );
+    }
+    report
+}
+
+/// Each run's evaluation is of the checkpoint its selection chose, and results.json says so.
+fn check_runs(a: &Path) {
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
     for model in ["i", "iii"] {
         let eval: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(a.join(format!("eval/drawer_{model}_seed0.json"))).unwrap(),
@@ -91,7 +129,7 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
         // The evaluated checkpoint is the selection's choice among the epochs kept (1 and
         // 2), and results.json says which.
         let run = a.join(format!("runs/drawer/{model}/seed0"));
-        let chosen: serde_json::Value = serde_json::from_slice(&selection(&a, model)).unwrap();
+        let chosen: serde_json::Value = serde_json::from_slice(&selection(a, model)).unwrap();
         let candidates = chosen["candidates"].as_array().unwrap();
         let epochs: Vec<u64> = candidates
             .iter()
@@ -120,11 +158,14 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
                 .exists()
         );
     }
+}
 
-    // A second run finds every stage done and changes no checkpoint.
-    let before: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(&a, m)).collect();
-    let selections: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| selection(&a, m)).collect();
-    let again = run(&a, 2);
+/// A second run finds every stage done and changes no checkpoint; returns the checkpoints
+/// and selections.
+fn resume_reuses_every_stage(a: &Path, report: &str) -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
+    let before: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(a, m)).collect();
+    let selections: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| selection(a, m)).collect();
+    let again = run(a, 2);
     assert!(again.iter().any(|l| l.contains("demos: done")), "{again:?}");
     for tag in ["(i)", "(iii)"] {
         for stage in ["train: done", "select: done", "eval: done"] {
@@ -141,7 +182,7 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
             .any(|l| l.contains(": loss") || l.contains("select: epoch")),
         "{again:?}"
     );
-    let after: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(&a, m)).collect();
+    let after: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(a, m)).collect();
     assert_eq!(before, after);
     // The report's wall time is this invocation's and says what it reused.
     assert!(!report.contains("reused"), "{report}");
@@ -153,15 +194,19 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
         "{resumed}"
     );
 
-    // Another profile's settings are refused before anything is touched: the finished
-    // smoke stages would otherwise be reported as the quick profile's.
-    let before_refusal = common::files(&a);
+    (before, selections)
+}
+
+/// Another profile's settings are refused before anything is touched: the finished smoke
+/// stages would otherwise be reported as the quick profile's.
+fn refuse_other_settings(a: &Path) {
+    let before_refusal = common::files(a);
     let refused = reproduce(&ReproduceOptions {
         profile: Profile::Quick,
         tasks: vec![],
         models: MODELS.to_vec(),
         seeds: 1,
-        out: a.clone(),
+        out: a.to_path_buf(),
         train_jobs: 1,
         log: Box::new(|_: &str| {}),
     })
@@ -175,19 +220,7 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
         assert!(message.contains(needle), "`{needle}` not in: {message}");
     }
     assert!(
-        before_refusal == common::files(&a),
+        before_refusal == common::files(a),
         "the refusal changed files"
     );
-
-    // One training at a time gives the same bytes as two side by side (in the same
-    // directory: a checkpoint records its dataset's path).
-    std::fs::rename(&a, &b).unwrap();
-    run(&a, 1);
-    for ((model, bytes), chosen) in ["i", "iii"].iter().zip(&before).zip(&selections) {
-        assert!(&checkpoint(&a, model) == bytes, "model ({model}) differs");
-        assert!(
-            &selection(&a, model) == chosen,
-            "selection ({model}) differs"
-        );
-    }
 }

@@ -1,12 +1,12 @@
-//! `dpl stress`: a bounded run of the scripted demonstrator over all three tasks (the
-//! acceptance run is 3,000 episodes per task, see the README), exact replay of an episode
-//! from its seed, independence of the thread count, and faults that end only their
-//! episode.
+//! `dpl stress`: a bounded run of the scripted demonstrator over all three tasks (20
+//! randomised episodes each, every one a success; the 3,000-episode run of
+//! `docs/evaluation.md` is a measurement), exact replay of an episode from its seed,
+//! independence of the thread count, faults that end only their episode, and Ctrl-C.
 
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
 
 use dpl_tasks::{FailureKind, StressRanges};
-use dpl_testbed::stress::{StressOptions, StressPolicy, replay, stress};
+use dpl_testbed::closed_loop::stress::{StressOptions, StressPolicy, replay, stress};
 
 mod common;
 use common::ok;
@@ -16,7 +16,7 @@ fn run(
     episodes: usize,
     ranges: StressRanges,
     threads: usize,
-) -> dpl_testbed::stress::StressReport {
+) -> dpl_testbed::closed_loop::stress::StressReport {
     let tasks = vec![dpl_tasks::task(task).unwrap()];
     stress(
         &tasks,
@@ -57,18 +57,11 @@ fn bounded_scripted_stress_run_from_the_command_line() {
     assert_eq!(v["panics"], 0);
     assert_eq!(v["nan"], 0);
     assert_eq!(v["interrupted"], false);
-    let successes = v["successes"].as_u64().unwrap();
-    assert!(successes >= 57, "{successes}/60 succeeded:\n{out}");
-    let rate = v["success_rate"].as_f64().unwrap();
-    assert!((rate - successes as f64 / 60.0).abs() < 1e-12);
-    // Failures: class → seeds, the seeds summing to the failed episodes.
-    let failed: usize = v["failures"]
-        .as_object()
-        .unwrap()
-        .values()
-        .map(|s| s.as_array().unwrap().len())
-        .sum();
-    assert_eq!(failed as u64, 60 - successes);
+    // The scripted demonstrator succeeds in every one of these 60 randomised episodes (the
+    // README's 9,000-episode run is a measurement; this is what CI guarantees).
+    assert_eq!(v["successes"], 60, "{out}");
+    assert_eq!(v["success_rate"], 1.0);
+    assert_eq!(v["failures"], serde_json::json!({}), "{out}");
     for task in ["picking", "drawer", "door"] {
         assert_eq!(v["tasks"][task]["episodes"], 20, "{task}");
         let png = image::open(maps.join(format!("stress_{task}.png"))).unwrap();
@@ -98,7 +91,7 @@ fn an_episode_replays_exactly_and_the_thread_count_does_not_matter() {
     let ranges = StressRanges::default();
     let one = run("drawer", 4, ranges, 1);
     let two = run("drawer", 4, ranges, 2);
-    let key = |r: &dpl_testbed::stress::StressReport| {
+    let key = |r: &dpl_testbed::closed_loop::stress::StressReport| {
         r.tasks[0]
             .results
             .iter()
@@ -177,9 +170,10 @@ fn replay_from_the_command_line_writes_a_gif() {
 #[cfg(unix)]
 #[test]
 fn ctrl_c_stops_cleanly_and_writes_the_partial_report() {
+    use std::io::BufRead;
     let tmp = tempfile::tempdir().unwrap();
     let json = tmp.path().join("partial.json");
-    let child = common::command(&[
+    let mut child = common::command(&[
         "stress",
         "--task",
         "picking",
@@ -192,23 +186,38 @@ fn ctrl_c_stops_cleanly_and_writes_the_partial_report() {
     .stderr(std::process::Stdio::piped())
     .spawn()
     .unwrap();
-    std::thread::sleep(std::time::Duration::from_secs(4));
+    // Without a terminal the run prints `stress: N/M episodes, F failed` after its first
+    // episode: interrupt it once that line is there, so some episodes have finished.
+    let mut stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut seen = Vec::new();
+    loop {
+        let mut line = String::new();
+        assert!(
+            stderr.read_line(&mut line).unwrap() > 0,
+            "stderr ended before a progress line: {seen:?}"
+        );
+        if line.starts_with("stress: ") && line.contains("episodes") {
+            break;
+        }
+        seen.push(line);
+    }
     let kill = std::process::Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
         .unwrap();
     assert!(kill.success());
-    let out = child.wait_with_output().unwrap();
-    assert_eq!(
-        out.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stderr, &mut rest).unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{rest}");
+    assert!(rest.contains("stopping"), "{rest}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(v["interrupted"], true);
     let n = v["episodes"].as_u64().unwrap();
-    assert!(n < 100000, "{n}");
+    // At least the episode the progress line reported; far fewer than asked for (a few
+    // seconds' worth, not the hours 100,000 would take).
+    assert!((1..1000).contains(&n), "{n} episodes in the partial report");
     assert_eq!(v["tasks"]["picking"]["requested"], 100000);
+    assert_eq!(v["tasks"]["picking"]["episodes"], n);
 }

@@ -28,6 +28,10 @@ fn dataset(dir: &Path) {
     ]);
 }
 
+fn with<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
+    base.iter().chain(extra).copied().collect()
+}
+
 #[test]
 fn train_resume_predict_and_bad_input() {
     let tmp = tempfile::tempdir().unwrap();
@@ -66,6 +70,17 @@ fn train_resume_predict_and_bad_input() {
     ] {
         assert!(run.join(f).exists(), "{f} missing");
     }
+    check_config(&run);
+    select_then_eval(&run);
+    // Training again into the same directory needs --resume.
+    fails(&args, &["already holds a run", "--resume"]);
+    resume_one_epoch(&data, &run);
+    let pred = tmp.path().join("pred");
+    predictions(&run, &data, &pred);
+    bad_input(tmp.path(), &data, &pred);
+}
+
+fn check_config(run: &Path) {
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(
         config.contains("variant = \"i\"") && config.contains("batch_size = 3"),
@@ -76,9 +91,12 @@ fn train_resume_predict_and_bad_input() {
         config.contains("points = 4") && config.contains("image_size = 16"),
         "{config}"
     );
-    // `dpl select` tries each snapshot in closed loop and keeps the best as the run's
-    // model: `dpl eval --run RUN` then loads it.
-    let one_trial = |command, task| [command, "--run", s(&run), "--task", task, "--trials", "1"];
+}
+
+/// `dpl select` tries each snapshot in closed loop and keeps the best as the run's model:
+/// `dpl eval --run RUN` then loads it.
+fn select_then_eval(run: &Path) {
+    let one_trial = |command, task| [command, "--run", s(run), "--task", task, "--trials", "1"];
     let out = ok(&one_trial("select", "picking"));
     assert!(
         out.contains("epoch_0001.ckpt") && out.contains("epoch_0002.ckpt"),
@@ -105,15 +123,16 @@ fn train_resume_predict_and_bad_input() {
         &one_trial("select", "drawer"),
         &["trained on task `picking`, not `drawer`"],
     );
-    // Training again into the same directory needs --resume.
-    fails(&args, &["already holds a run", "--resume"]);
-    // Resume to 3 epochs: one more row, nothing repeated.
+}
+
+/// Resume to 3 epochs: one more row, nothing repeated, and the selection forgotten.
+fn resume_one_epoch(data: &Path, run: &Path) {
     ok(&[
         "train",
         "--data",
-        s(&data),
+        s(data),
         "--out",
-        s(&run),
+        s(run),
         "--epochs",
         "3",
         "--resume",
@@ -136,7 +155,7 @@ fn train_resume_predict_and_bad_input() {
         &[
             "select",
             "--run",
-            s(&run),
+            s(run),
             "--task",
             "picking",
             "--from-epoch",
@@ -144,39 +163,44 @@ fn train_resume_predict_and_bad_input() {
         ],
         &["1 checkpoint(s) to choose from", "--save-every"],
     );
-    let pred = tmp.path().join("pred");
-    let out = ok(&[
+}
+
+fn predictions(run: &Path, data: &Path, pred: &Path) {
+    let predict = [
         "predict",
         "--run",
-        s(&run),
+        s(run),
         "--data",
-        s(&data),
+        s(data),
         "--out",
-        s(&pred),
-        "--split",
-        "train",
+        s(pred),
         "--num",
         "1",
-    ]);
+    ];
+    let out = ok(&with(&predict, &["--split", "train"]));
     assert!(out.contains("MSE"), "{out}");
     for f in ["seq_00_strip.png", "seq_00.gif", "seq_00_joints.png"] {
         assert!(pred.join(f).exists(), "{f} missing");
     }
+    // The predictions are not written over without --force.
+    let again = predict;
+    let strip = std::fs::read(pred.join("seq_00_strip.png")).unwrap();
+    fails(&again, &["already holds files", "--force"]);
+    assert_eq!(std::fs::read(pred.join("seq_00_strip.png")).unwrap(), strip);
+    ok(&with(&again, &["--force"]));
+}
 
-    // Bad input.
-    let other = tmp.path().join("other");
+fn bad_input(tmp: &Path, data: &Path, pred: &Path) {
+    let other = tmp.join("other");
     let base = [
         "train",
         "--data",
-        s(&data),
+        s(data),
         "--model",
         "ii",
         "--out",
         s(&other),
     ];
-    fn with<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
-        base.iter().chain(extra).copied().collect()
-    }
     fails(
         &with(&base, &["--set", "train.learnig_rate=1"]),
         &["unknown setting `train.learnig_rate`"],
@@ -185,7 +209,7 @@ fn train_resume_predict_and_bad_input() {
         &with(&base, &["--set", "model.points=0"]),
         &["K must be at least 1"],
     );
-    let bad_toml = tmp.path().join("bad.toml");
+    let bad_toml = tmp.join("bad.toml");
     std::fs::write(&bad_toml, "[train]\nepochz = 3\n").unwrap();
     fails(
         &with(&base, &["--config", s(&bad_toml)]),
@@ -195,17 +219,17 @@ fn train_resume_predict_and_bad_input() {
         &[
             "train",
             "--data",
-            s(&data),
+            s(data),
             "--model",
             "iv",
             "--out",
             s(&other),
         ],
-        &["unknown model `iv`"],
+        &["invalid value 'iv'", "possible values: i, ii, iii"],
     );
     assert!(!other.join("model.ckpt").exists());
     // A dataset with a missing array.
-    let broken = tmp.path().join("broken");
+    let broken = tmp.join("broken");
     dataset(&broken);
     std::fs::remove_file(broken.join("train/joints.npy")).unwrap();
     fails(
@@ -221,7 +245,7 @@ fn train_resume_predict_and_bad_input() {
         &["joints.npy"],
     );
     // A corrupt checkpoint and a run without one.
-    let corrupt = tmp.path().join("corrupt");
+    let corrupt = tmp.join("corrupt");
     std::fs::create_dir_all(&corrupt).unwrap();
     std::fs::write(corrupt.join("model.ckpt"), b"not a checkpoint").unwrap();
     fails(
@@ -230,9 +254,9 @@ fn train_resume_predict_and_bad_input() {
             "--run",
             s(&corrupt),
             "--data",
-            s(&data),
+            s(data),
             "--out",
-            s(&pred),
+            s(pred),
         ],
         &["not a valid checkpoint"],
     );
@@ -240,11 +264,11 @@ fn train_resume_predict_and_bad_input() {
         &[
             "predict",
             "--run",
-            s(tmp.path()),
+            s(tmp),
             "--data",
-            s(&data),
+            s(data),
             "--out",
-            s(&pred),
+            s(pred),
         ],
         &["holds no checkpoint"],
     );

@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 
 /// Which implementation the image layers use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Kernels {
     /// burn's `Conv2d` / `ConvTranspose2d` and `leaky_relu` (any backend).
@@ -46,17 +47,6 @@ impl Kernels {
 impl std::fmt::Display for Kernels {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Kernels {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "reference" => Ok(Kernels::Reference),
-            "fast" => Ok(Kernels::Fast),
-            other => Err(format!("unknown kernels `{other}` (reference, fast)")),
-        }
     }
 }
 

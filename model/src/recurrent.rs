@@ -18,15 +18,19 @@ use serde::{Deserialize, Serialize};
 
 /// Which recurrent part (written `i`, `ii`, `iii` in configurations and on the command line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Variant {
     /// (i) one LSTM.
     #[serde(rename = "i")]
+    #[cfg_attr(feature = "clap", value(name = "i", alias = "single"))]
     Single,
     /// (ii) separate RNNs integrated by a latter RNN.
     #[serde(rename = "ii")]
+    #[cfg_attr(feature = "clap", value(name = "ii", alias = "separate"))]
     Separate,
     /// (iii) sensory RNNs and a union RNN with feedback.
     #[serde(rename = "iii")]
+    #[cfg_attr(feature = "clap", value(name = "iii", alias = "sensory-union"))]
     SensoryUnion,
 }
 
@@ -47,18 +51,6 @@ impl Variant {
 impl std::fmt::Display for Variant {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "({})", self.name())
-    }
-}
-
-impl std::str::FromStr for Variant {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "i" | "single" => Ok(Self::Single),
-            "ii" | "separate" => Ok(Self::Separate),
-            "iii" | "sensory-union" => Ok(Self::SensoryUnion),
-            other => Err(format!("unknown model `{other}`: expected i, ii or iii")),
-        }
     }
 }
 

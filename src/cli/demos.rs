@@ -1,13 +1,16 @@
 //! `dpl demos` (generate datasets) and `dpl demos check` (success rate of the scripted
 //! demonstrator on random placements).
 
+use super::select_tasks;
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use dpl_sim::render::{Renderer, RendererConfig, save_gif};
-use dpl_tasks::{DemoOptions, Task, demos, run_demo};
+use dpl_sim::render::{Renderer, RendererConfig};
+use dpl_testbed::pipeline::datasets::{
+    CheckReport, check_demonstrator, generate_dataset, write_demo_gifs,
+};
+use dpl_testbed::run::files::refuse_existing;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
@@ -62,15 +65,6 @@ enum DemosCommand {
     },
 }
 
-/// The tasks named by `--task`.
-pub fn select_tasks(name: &str) -> anyhow::Result<Vec<Box<dyn Task>>> {
-    if name == "all" {
-        Ok(dpl_tasks::tasks())
-    } else {
-        Ok(vec![dpl_tasks::task(name)?])
-    }
-}
-
 fn bar(len: usize, label: &str) -> ProgressBar {
     let pb = ProgressBar::new(len as u64);
     pb.set_style(
@@ -95,9 +89,9 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<()> {
         } else {
             out.clone()
         };
-        dpl_testbed::refuse_existing(&dir, args.force)?;
+        refuse_existing(&dir, args.force)?;
         let pb = bar(args.num, task.name());
-        let demos = dpl_testbed::datasets::generate_dataset(
+        let demos = generate_dataset(
             task.as_ref(),
             args.num,
             args.seed,
@@ -109,7 +103,7 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<()> {
         )?;
         pb.finish();
         if args.gif {
-            write_gifs(&dir.join("gifs"), &demos, args.image_size)?;
+            write_demo_gifs(&dir.join("gifs"), &demos, args.image_size)?;
         }
         eprintln!(
             "{}: {} demonstrations written to {}",
@@ -121,70 +115,24 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write_gifs(dir: &Path, demos: &[dpl_tasks::dataset::Demo], size: u32) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let frame = (size * size * 3) as usize;
-    for (i, d) in demos.iter().enumerate() {
-        let low = d.recording.downsample(d.recording.image_stride.max(1));
-        let frames: Vec<image::RgbImage> = low
-            .images
-            .chunks_exact(frame)
-            .filter_map(|f| image::RgbImage::from_raw(size, size, f.to_vec()))
-            .collect();
-        save_gif(&frames, 100, dir.join(format!("demo_{i:02}.gif")))?;
+fn print_check(r: &CheckReport) {
+    println!(
+        "{:<8} {:>3}/{:<3} success ({:.1} %)",
+        r.task,
+        r.successes,
+        r.trials,
+        100.0 * r.success_rate
+    );
+    for t in r.per_trial.iter().filter(|t| !t.success) {
+        println!(
+            "  trial {:>2} at ({:+.3}, {:+.3}) failed: {} (progress {:.3})",
+            t.index,
+            t.dx,
+            t.dy,
+            t.failure.as_deref().unwrap_or("?"),
+            t.progress
+        );
     }
-    Ok(())
-}
-
-#[derive(Debug, Serialize)]
-struct Trial {
-    index: usize,
-    dx: f64,
-    dy: f64,
-    success: bool,
-    progress: f64,
-    failure: Option<String>,
-}
-
-#[derive(Debug, Serialize)]
-struct CheckReport {
-    task: String,
-    trials: usize,
-    successes: usize,
-    success_rate: f64,
-    per_trial: Vec<Trial>,
-}
-
-fn check(task: &dyn Task, trials: usize, seed: u64) -> anyhow::Result<CheckReport> {
-    let placements = task.placements()?.evaluation(trials, seed, 1.0);
-    let pb = bar(trials, task.name());
-    let mut per_trial = Vec::with_capacity(trials);
-    for (index, p) in placements.iter().enumerate() {
-        let (o, _, _) = run_demo(
-            task,
-            p,
-            demos::demo_seed(seed, index, 0),
-            DemoOptions::default(),
-        )?;
-        per_trial.push(Trial {
-            index,
-            dx: p.dx,
-            dy: p.dy,
-            success: o.success,
-            progress: o.progress,
-            failure: o.failure.map(|f| f.to_string()),
-        });
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    let successes = per_trial.iter().filter(|t| t.success).count();
-    Ok(CheckReport {
-        task: task.name().to_string(),
-        trials,
-        successes,
-        success_rate: successes as f64 / trials.max(1) as f64,
-        per_trial,
-    })
 }
 
 /// Runs a `dpl demos` command.
@@ -198,37 +146,18 @@ pub fn run(args: DemosArgs) -> anyhow::Result<()> {
             json,
         }) => {
             anyhow::ensure!(trials > 0, "--trials must be > 0");
-            let tasks = select_tasks(&task)?;
             let mut reports = Vec::new();
-            for t in &tasks {
-                reports.push(check(t.as_ref(), trials, seed)?);
+            for t in &select_tasks(&task)? {
+                let pb = bar(trials, t.name());
+                reports.push(check_demonstrator(t.as_ref(), trials, seed, |i| {
+                    pb.set_position(i as u64);
+                })?);
+                pb.finish_and_clear();
             }
-            if json {
-                if reports.len() == 1 {
-                    println!("{}", serde_json::to_string_pretty(&reports[0])?);
-                } else {
-                    println!("{}", serde_json::to_string_pretty(&reports)?);
-                }
-            } else {
-                for r in &reports {
-                    println!(
-                        "{:<8} {:>3}/{:<3} success ({:.1} %)",
-                        r.task,
-                        r.successes,
-                        r.trials,
-                        100.0 * r.success_rate
-                    );
-                    for t in r.per_trial.iter().filter(|t| !t.success) {
-                        println!(
-                            "  trial {:>2} at ({:+.3}, {:+.3}) failed: {} (progress {:.3})",
-                            t.index,
-                            t.dx,
-                            t.dy,
-                            t.failure.as_deref().unwrap_or("?"),
-                            t.progress
-                        );
-                    }
-                }
+            match (json, reports.as_slice()) {
+                (true, [one]) => println!("{}", serde_json::to_string_pretty(one)?),
+                (true, _) => println!("{}", serde_json::to_string_pretty(&reports)?),
+                (false, _) => reports.iter().for_each(print_check),
             }
             Ok(())
         }

@@ -1,10 +1,12 @@
 //! `dpl eval` and `dpl reproduce`.
 
-use anyhow::Context;
 use clap::Args;
-use dpl_testbed::eval::{EvalOptions, EvalReport, evaluate, trials_csv};
-use dpl_testbed::reproduce::{Profile, ReproduceOptions, reproduce};
-use dpl_testbed::training::{load_run, run_checkpoint};
+use dpl_testbed::closed_loop::eval::{EvalOptions, EvalReport, evaluate, trials_csv};
+use dpl_testbed::closed_loop::interpolation::Interpolation;
+use dpl_testbed::closed_loop::rollout::GripperInput;
+use dpl_testbed::pipeline::reproduce::{Profile, ReproduceOptions, reproduce};
+use dpl_testbed::run::files::{create_dir, refuse_existing, refuse_nonempty_dir, write_new};
+use dpl_testbed::run::{load_run, run_checkpoint};
 use std::path::PathBuf;
 
 /// Evaluate a trained model in closed loop.
@@ -31,13 +33,13 @@ pub struct EvalArgs {
     alpha: f64,
     /// How the 10 Hz joint targets are interpolated between model steps: cubic (velocity
     /// continuous) or linear (first-order hold).
-    #[arg(long, default_value = "cubic")]
-    interpolation: dpl_testbed::rollout::Interpolation,
+    #[arg(long, value_enum, default_value_t = Interpolation::Cubic)]
+    interpolation: Interpolation,
     /// What the model observes as the gripper entry of its last command: predicted (its
     /// own previous gripper prediction, continuous, as in the demonstrations) or sent (the
     /// width after the hysteresis: open or closed).
-    #[arg(long, default_value = "predicted")]
-    gripper_input: dpl_testbed::rollout::GripperInput,
+    #[arg(long, value_enum, default_value_t = GripperInput::Predicted)]
+    gripper_input: GripperInput,
     /// Write the report as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -53,19 +55,23 @@ pub struct EvalArgs {
     /// Write one per-step CSV per trial here (measured joints and commands at 10 Hz).
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// Replace existing output files (and write into output directories that hold files).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Run the whole pipeline (demos → train → eval) for tasks × models × seeds.
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
-    /// quick (a 2-core CPU machine, minutes) or paper (Table I and the paper's trial counts).
-    #[arg(long, default_value = "quick")]
+    /// quick (a 2-core CPU machine, minutes), paper (Table I and the paper's trial counts)
+    /// or smoke (seconds, for tests of the pipeline).
+    #[arg(long, value_enum, default_value_t = Profile::Quick)]
     profile: Profile,
     /// Tasks, comma-separated (default: drawer for quick, all three for paper).
     #[arg(long, value_delimiter = ',')]
     tasks: Vec<String>,
     /// Models, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "i,ii,iii")]
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "i,ii,iii")]
     models: Vec<dpl_model::Variant>,
     /// Training seeds per task × model.
     #[arg(long, default_value_t = 1)]
@@ -99,7 +105,7 @@ pub fn print_report(r: &EvalReport) {
             t.failure.map_or("", |f| f.name())
         );
     }
-    let (lo, hi) = dpl_testbed::metrics::wilson_interval(r.successes, r.trial_count);
+    let (lo, hi) = dpl_testbed::closed_loop::metrics::wilson_interval(r.successes, r.trial_count);
     println!(
         "{} model ({}): success {:.1}% ({}/{}, 95 % interval {:.0}–{:.0} %), jerk {:.1} ± {:.1} m²/s⁶ (demonstrations {:.1} ± {:.1}), attention rate {:.3} ± {:.3} /s, tracking error {:.3} ± {:.3} rad; {:.1} s wall, {:.1}× real time",
         r.task,
@@ -139,8 +145,16 @@ pub fn print_report(r: &EvalReport) {
     }
 }
 
-/// Runs `dpl eval`.
+/// Runs `dpl eval`. Every output is checked before a trial runs: an existing `--json` or
+/// `--csv` file, or a `--gif`/`--pca`/`--trace` directory that holds files, is refused
+/// without `--force`.
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
+    for file in [&args.json, &args.csv].into_iter().flatten() {
+        refuse_existing(file, args.force)?;
+    }
+    for dir in [&args.gif, &args.pca, &args.trace].into_iter().flatten() {
+        refuse_nonempty_dir(dir, args.force)?;
+    }
     let ckpt = load_run(&args.run)?;
     println!(
         "{} (epoch {})",
@@ -148,8 +162,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
         ckpt.meta.epoch
     );
     for dir in [&args.gif, &args.pca, &args.trace].into_iter().flatten() {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create the output directory {}", dir.display()))?;
+        create_dir(dir)?;
     }
     let report = evaluate(
         &ckpt,
@@ -170,10 +183,14 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     )?;
     print_report(&report);
     if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+        write_new(
+            path,
+            serde_json::to_string_pretty(&report)?.as_bytes(),
+            args.force,
+        )?;
     }
     if let Some(path) = &args.csv {
-        std::fs::write(path, trials_csv(&report))?;
+        write_new(path, trials_csv(&report).as_bytes(), args.force)?;
     }
     Ok(())
 }

@@ -1,4 +1,5 @@
-//! Argument parsing and dispatch.
+//! Argument parsing and dispatch: each command's arguments, printed results and exit
+//! codes. What a command does is a call into the `dpl_testbed` library.
 
 mod bench;
 mod demos;
@@ -63,5 +64,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Reproduce(args) => eval::run_reproduce(args),
         Command::Stress(args) => stress::run(args),
         Command::Bench { command } => bench::run(command),
+    }
+}
+
+/// The tasks named by `--task`: one task, or `all`.
+fn select_tasks(name: &str) -> anyhow::Result<Vec<Box<dyn dpl_tasks::Task>>> {
+    if name == "all" {
+        Ok(dpl_tasks::tasks())
+    } else {
+        Ok(vec![dpl_tasks::task(name)?])
     }
 }

@@ -4,6 +4,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use dpl_robots::panda;
 use dpl_sim::render::{Renderer, RendererConfig, save_png};
+use dpl_testbed::run::files::refuse_existing;
 use dpl_testbed::scene::{CameraKind, panda_on_table, task_scene};
 use std::path::PathBuf;
 
@@ -26,10 +27,14 @@ pub struct RenderArgs {
     /// Output PNG file.
     #[arg(long, value_name = "FILE.png")]
     out: PathBuf,
+    /// Replace an existing file.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Renders one frame.
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
+    refuse_existing(&args.out, args.force)?;
     let q = match &args.q {
         Some(text) => {
             let v = super::robot::parse_q(text)?;

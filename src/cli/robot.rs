@@ -2,9 +2,9 @@
 
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
-use dpl_robots::hold::{HoldOptions, hold_pose};
-use dpl_robots::{JointKind, KinematicTree, PackagePath, UrdfModel, panda};
-use serde::Serialize;
+use dpl_robots::hold::HoldResult;
+use dpl_robots::{PackagePath, UrdfModel, panda};
+use dpl_testbed::robot::{self, FramePose, RobotInfo};
 use std::path::PathBuf;
 
 /// Which robot to load.
@@ -92,106 +92,6 @@ pub fn parse_q(text: &str) -> anyhow::Result<Vec<f64>> {
         .collect()
 }
 
-fn resolve_frame(tree: &KinematicTree, frame: Option<&str>) -> String {
-    match frame {
-        None => tree.default_tip().to_string(),
-        Some("tcp") if tree.link_index("tcp").is_none() => tree.default_tip().to_string(),
-        Some(f) => f.to_string(),
-    }
-}
-
-#[derive(Debug, Serialize)]
-struct FkJson<'a> {
-    frame: &'a str,
-    xyz: [f64; 3],
-    quat_wxyz: [f64; 4],
-    rotation: &'a [[f64; 3]],
-}
-
-#[derive(Debug, Serialize)]
-struct GravityJson<'a> {
-    q: &'a [f64],
-    torques: &'a [f64],
-    joint_error: &'a [f64],
-    joints: &'a [String],
-    settled: bool,
-    settle_time: f64,
-}
-
-#[derive(Debug, Serialize)]
-struct LinkInfo {
-    name: String,
-    mass: f64,
-    colliders: usize,
-    visuals: usize,
-}
-
-#[derive(Debug, Serialize)]
-struct JointInfo {
-    name: String,
-    #[serde(rename = "type")]
-    kind: String,
-    parent: String,
-    child: String,
-    lower: Option<f64>,
-    upper: Option<f64>,
-    effort: f64,
-    velocity: f64,
-}
-
-#[derive(Debug, Serialize)]
-struct RobotInfo {
-    name: String,
-    source: String,
-    total_mass: f64,
-    dof: usize,
-    tool_frame: String,
-    links: Vec<LinkInfo>,
-    joints: Vec<JointInfo>,
-}
-
-fn info(model: &UrdfModel) -> anyhow::Result<RobotInfo> {
-    let tree = model.tree();
-    // Insert into a world: this loads every mesh and fails on one that does not parse.
-    let mut world = dpl_sim::WorldBuilder::new().build()?;
-    let handle = model.insert(&mut world, &dpl_robots::InsertOptions::default())?;
-    Ok(RobotInfo {
-        name: tree.name.clone(),
-        source: model.source().display().to_string(),
-        total_mass: tree.total_mass(),
-        dof: tree.movable_joints().len(),
-        tool_frame: tree.default_tip().to_string(),
-        links: tree
-            .links
-            .iter()
-            .zip(&handle.links)
-            .map(|(l, h)| LinkInfo {
-                name: l.name.clone(),
-                mass: l.inertial.map_or(0.0, |i| i.mass),
-                colliders: h.colliders.len(),
-                visuals: l.visuals,
-            })
-            .collect(),
-        joints: tree
-            .joints
-            .iter()
-            .map(|j| {
-                let limited = matches!(j.kind, JointKind::Revolute | JointKind::Prismatic);
-                JointInfo {
-                    name: j.name.clone(),
-                    kind: j.kind.name().to_string(),
-                    parent: tree.links[j.parent].name.clone(),
-                    child: tree.links[j.child].name.clone(),
-                    lower: limited.then_some(j.limits.lower),
-                    upper: limited.then_some(j.limits.upper),
-                    effort: j.limits.effort,
-                    velocity: j.limits.velocity,
-                }
-            })
-            .collect(),
-    })
-}
-
 fn print_info(info: &RobotInfo) {
     println!("robot `{}` from {}", info.name, info.source);
     println!(
@@ -236,8 +136,7 @@ fn print_info(info: &RobotInfo) {
 pub fn run(command: RobotCommand) -> anyhow::Result<()> {
     match command {
         RobotCommand::Info { source, json } => {
-            let model = source.load()?;
-            let info = info(&model)?;
+            let info = robot::info(&source.load()?)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&info)?);
             } else {
@@ -251,78 +150,62 @@ pub fn run(command: RobotCommand) -> anyhow::Result<()> {
             json,
         } => {
             let q = parse_q(&q)?;
-            let model = source.load()?;
-            let tree = model.tree();
-            let frame = resolve_frame(tree, frame.as_deref());
-            let chain = tree.chain_to(&frame)?;
-            tree.check_chain_q(&chain, &q)?;
-            let pose = tree.chain_fk(&chain, &q);
-            let t = pose.translation.vector;
-            let r = pose.rotation;
-            let m = r.to_rotation_matrix().into_inner();
-            let rows: Vec<[f64; 3]> = (0..3).map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]).collect();
+            let pose = robot::forward_kinematics(&source.load()?, frame.as_deref(), &q)?;
             if json {
-                let out = FkJson {
-                    frame: &frame,
-                    xyz: [t.x, t.y, t.z],
-                    quat_wxyz: [r.w, r.i, r.j, r.k],
-                    rotation: &rows,
-                };
-                println!("{}", serde_json::to_string_pretty(&out)?);
+                println!("{}", serde_json::to_string_pretty(&pose)?);
             } else {
-                println!("frame      {frame}");
-                println!("xyz (m)    {:.6} {:.6} {:.6}", t.x, t.y, t.z);
-                println!("quat wxyz  {:.6} {:.6} {:.6} {:.6}", r.w, r.i, r.j, r.k);
-                for (i, row) in rows.iter().enumerate() {
-                    let label = if i == 0 { "rotation" } else { "" };
-                    println!(
-                        "{label:<10} {:>9.6} {:>9.6} {:>9.6}",
-                        row[0], row[1], row[2]
-                    );
-                }
+                print_pose(&pose);
             }
         }
         RobotCommand::Gravity { source, q, json } => {
             let q = parse_q(&q)?;
-            let model = source.load()?;
-            let tree = model.tree();
-            let chain = tree.chain_to(tree.default_tip())?;
-            let result = hold_pose(&model, &chain, &q, &HoldOptions::default())?;
+            let hold = robot::gravity(&source.load()?, &q)?;
             if json {
-                let out = GravityJson {
-                    q: &result.q,
-                    torques: &result.torques,
-                    joint_error: &result.joint_error,
-                    joints: &result.joints,
-                    settled: result.settled,
-                    settle_time: result.settle_time,
-                };
-                println!("{}", serde_json::to_string_pretty(&out)?);
+                println!("{}", serde_json::to_string_pretty(&hold)?);
             } else {
-                println!(
-                    "{} after {:.2} s simulated",
-                    if result.settled {
-                        "settled"
-                    } else {
-                        "NOT settled (time limit)"
-                    },
-                    result.settle_time
-                );
-                println!(
-                    "{:<22} {:>10} {:>12} {:>12}",
-                    "joint", "q", "torque N·m", "error rad"
-                );
-                for i in 0..result.joints.len() {
-                    println!(
-                        "{:<22} {:>10.4} {:>12.4} {:>12.6}",
-                        result.joints[i], result.q[i], result.torques[i], result.joint_error[i]
-                    );
-                }
+                print_hold(&hold);
             }
-            if !result.settled {
+            if !hold.settled {
                 bail!("the robot did not come to rest within the time limit");
             }
         }
     }
     Ok(())
+}
+
+fn print_pose(p: &FramePose) {
+    let [x, y, z] = p.xyz;
+    let [w, i, j, k] = p.quat_wxyz;
+    println!("frame      {}", p.frame);
+    println!("xyz (m)    {x:.6} {y:.6} {z:.6}");
+    println!("quat wxyz  {w:.6} {i:.6} {j:.6} {k:.6}");
+    for (n, row) in p.rotation.iter().enumerate() {
+        let label = if n == 0 { "rotation" } else { "" };
+        println!(
+            "{label:<10} {:>9.6} {:>9.6} {:>9.6}",
+            row[0], row[1], row[2]
+        );
+    }
+}
+
+fn print_hold(h: &HoldResult) {
+    println!(
+        "{} after {:.2} s simulated",
+        if h.settled {
+            "settled"
+        } else {
+            "NOT settled (time limit)"
+        },
+        h.settle_time
+    );
+    println!(
+        "{:<22} {:>10} {:>12} {:>12}",
+        "joint", "q", "torque N·m", "error rad"
+    );
+    for i in 0..h.joints.len() {
+        println!(
+            "{:<22} {:>10.4} {:>12.4} {:>12.6}",
+            h.joints[i], h.q[i], h.torques[i], h.joint_error[i]
+        );
+    }
 }

@@ -1,7 +1,9 @@
 //! `dpl select`.
 
 use clap::Args;
-use dpl_testbed::select::{SELECTED_FILE, SELECTION_FILE, SelectOptions, select};
+use dpl_testbed::closed_loop::select::select;
+use dpl_testbed::run::selection::SelectOptions;
+use dpl_testbed::run::{SELECTED_FILE, SELECTION_FILE};
 use std::path::PathBuf;
 
 /// Choose a run's checkpoint by closed-loop trials.

@@ -1,19 +1,20 @@
 //! `dpl stress` and `dpl stress replay`.
 
-use super::demos::select_tasks;
+use super::select_tasks;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use dpl_model::Checkpoint;
 use dpl_tasks::{FailureKind, StressRanges};
-use dpl_testbed::refuse_existing;
-use dpl_testbed::stress::{
-    EpisodeResult, StressOptions, StressPolicy, StressReport, heatmap, replay, stress, write_new,
+use dpl_testbed::closed_loop::stress::{
+    EpisodeResult, StressOptions, StressPolicy, StressReport, TaskStress, replay, stress,
 };
-use dpl_testbed::training::load_run;
+use dpl_testbed::run::files::{refuse_existing, write_new};
+use dpl_testbed::run::load_run;
 use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// Randomised-placement stress runs: many episodes, a failure taxonomy, replayable seeds.
 #[derive(Debug, Args)]
@@ -135,6 +136,63 @@ struct ReplayArgs {
     force: bool,
 }
 
+/// The progress of a stress run: a bar on a terminal; otherwise (a log, a pipe) a line
+/// `stress: N/M episodes, F failed` on stderr after the first episode and then at most
+/// once a second.
+struct Progress {
+    bar: ProgressBar,
+    total: u64,
+    done: AtomicUsize,
+    failed: AtomicUsize,
+    /// When a line was last printed (without a terminal).
+    last_line: std::sync::Mutex<Option<std::time::Instant>>,
+}
+
+impl Progress {
+    fn new(total: u64) -> Self {
+        let bar = ProgressBar::new(total);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "stress [{bar:30}] {pos}/{len} {elapsed_precise} ETA {eta} {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        if !std::io::stderr().is_terminal() {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+        }
+        Self {
+            bar,
+            total,
+            done: AtomicUsize::new(0),
+            failed: AtomicUsize::new(0),
+            last_line: std::sync::Mutex::new(None),
+        }
+    }
+
+    fn episode(&self, success: bool) {
+        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+        let failed = self
+            .failed
+            .fetch_add(usize::from(!success), Ordering::Relaxed)
+            + usize::from(!success);
+        if !success {
+            self.bar.set_message(format!("{failed} failed"));
+        }
+        self.bar.inc(1);
+        if self.bar.is_hidden() {
+            let mut last = self
+                .last_line
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            if last.is_none_or(|t| t.elapsed().as_secs_f64() >= 1.0) {
+                eprintln!("stress: {done}/{} episodes, {failed} failed", self.total);
+                *last = Some(std::time::Instant::now());
+            }
+        }
+    }
+}
+
 /// Runs `dpl stress`.
 pub fn run(args: StressArgs) -> anyhow::Result<()> {
     match args.command {
@@ -236,22 +294,8 @@ fn run_stress(args: RunArgs) -> anyhow::Result<()> {
         })
         .context("installing the Ctrl-C handler")?;
     }
-    let pb = ProgressBar::new((args.episodes * tasks.len()) as u64);
-    pb.set_style(
-        ProgressStyle::with_template(
-            "stress [{bar:30}] {pos}/{len} {elapsed_precise} ETA {eta} {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    let failed = std::sync::atomic::AtomicUsize::new(0);
-    let progress = |r: &EpisodeResult| {
-        if !r.success {
-            let n = failed.fetch_add(1, Ordering::Relaxed) + 1;
-            pb.set_message(format!("{n} failed"));
-        }
-        pb.inc(1);
-    };
+    let tracker = Progress::new((args.episodes * tasks.len()) as u64);
+    let progress = |r: &EpisodeResult| tracker.episode(r.success);
     let report = stress(
         &tasks,
         policy(&ckpt),
@@ -264,7 +308,7 @@ fn run_stress(args: RunArgs) -> anyhow::Result<()> {
             progress: &progress,
         },
     )?;
-    pb.finish_and_clear();
+    tracker.bar.finish_and_clear();
     print_report(&report, &args.episode);
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report.to_json())?;
@@ -273,16 +317,8 @@ fn run_stress(args: RunArgs) -> anyhow::Result<()> {
     }
     if let Some(dir) = &args.heatmap {
         for t in &report.tasks {
-            let task = dpl_tasks::task(&t.task)?;
-            let side = task.placements()?.side();
-            let img = heatmap(t, side, ranges.range_scale);
             let path = dir.join(format!("stress_{}.png", t.task));
-            let mut bytes = Vec::new();
-            img.write_to(
-                &mut std::io::Cursor::new(&mut bytes),
-                image::ImageFormat::Png,
-            )?;
-            write_new(&path, &bytes, args.force)?;
+            write_new(&path, &heatmap_png(t, ranges.range_scale)?, args.force)?;
             println!("heat map: {}", path.display());
         }
     }
@@ -290,6 +326,17 @@ fn run_stress(args: RunArgs) -> anyhow::Result<()> {
         std::process::exit(130);
     }
     Ok(())
+}
+
+/// The success heat map of one task's episodes, as PNG bytes.
+fn heatmap_png(t: &TaskStress, range_scale: f64) -> anyhow::Result<Vec<u8>> {
+    let img = t.heatmap(range_scale)?;
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )?;
+    Ok(bytes)
 }
 
 fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {

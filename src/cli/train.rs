@@ -5,7 +5,11 @@ use clap::Args;
 use dpl_model::Variant;
 use dpl_model::burn::prelude::Device;
 use dpl_tasks::placement::Split;
-use dpl_testbed::training::{self, ConfigSources, TrainOptions};
+use dpl_testbed::pipeline::predict::predict;
+use dpl_testbed::pipeline::training::{self, TrainOptions};
+use dpl_testbed::run::config::ConfigSources;
+use dpl_testbed::run::files::refuse_nonempty_dir;
+use dpl_testbed::run::load_run;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
@@ -16,7 +20,7 @@ pub struct TrainArgs {
     #[arg(long)]
     data: PathBuf,
     /// Recurrent part: i (one LSTM), ii (separate RNNs), iii (sensory + union RNNs).
-    #[arg(long)]
+    #[arg(long, value_enum)]
     model: Option<Variant>,
     /// Run directory (config.toml, loss.csv, loss.png, model.ckpt, last.ckpt).
     #[arg(long)]
@@ -51,12 +55,33 @@ pub struct PredictArgs {
     /// Output directory for strips, GIFs and joint plots.
     #[arg(long)]
     out: PathBuf,
-    /// Which split: train or validation.
-    #[arg(long, default_value = "validation")]
-    split: String,
+    /// Which split.
+    #[arg(long, value_enum, default_value_t = SplitArg::Validation)]
+    split: SplitArg,
     /// At most this many sequences.
     #[arg(long, default_value_t = 4)]
     num: usize,
+    /// Write into an output directory that already holds files.
+    #[arg(long)]
+    force: bool,
+}
+
+/// A dataset split on the command line.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum SplitArg {
+    /// The teaching placements.
+    Train,
+    /// The validation placements.
+    Validation,
+}
+
+impl From<SplitArg> for Split {
+    fn from(s: SplitArg) -> Self {
+        match s {
+            SplitArg::Train => Split::Train,
+            SplitArg::Validation => Split::Validation,
+        }
+    }
 }
 
 /// The compute device: burn's default (flex on CPU); `BURN_DEVICE` selects another
@@ -121,13 +146,9 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
 
 /// Runs `dpl predict`.
 pub fn run_predict(args: PredictArgs) -> anyhow::Result<()> {
-    let split = match args.split.as_str() {
-        "train" => Split::Train,
-        "validation" => Split::Validation,
-        other => anyhow::bail!("--split `{other}`: expected train or validation"),
-    };
-    let ckpt = training::load_run(&args.run)?;
-    let mse = dpl_testbed::predict::predict(&ckpt, &args.data, split, args.num, &args.out)?;
+    let ckpt = load_run(&args.run)?;
+    refuse_nonempty_dir(&args.out, args.force)?;
+    let mse = predict(&ckpt, &args.data, args.split.into(), args.num, &args.out)?;
     println!(
         "open-loop command MSE (normalised) {mse:.5}; predictions in {}",
         args.out.display()

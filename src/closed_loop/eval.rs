@@ -3,19 +3,22 @@
 //! number of threads), the paper's metrics, the scripted demonstrator's jerk at the same
 //! placements as the reference, and the PCA of the hidden states of one episode.
 
+use super::controller::CommandReplay;
+use super::interpolation::Interpolation;
+use super::metrics::{jerk_sum, mean_std, pca};
+use super::rollout::{GripperInput, RolloutOptions, Trial, guarded, rollout};
 use crate::Error;
-use crate::metrics::{jerk_sum, mean_std, pca3};
-use crate::plot::{LinePlot, Series};
-use crate::rollout::{
-    CommandReplay, GripperInput, Interpolation, RolloutOptions, Trial, guarded, rollout,
-};
+use crate::json::{f64_or_nan, vec_f64_or_nan};
+use crate::parallel::thread_pool;
+use crate::run::{check_task, files::write_file};
+use crate::viz::plot::{PcaPanel, pca_figure};
 use dpl_model::{Checkpoint, Policy};
 use dpl_sim::render::{Renderer, RendererConfig};
-use dpl_tasks::{DemoOptions, Task, run_demo};
+use dpl_tasks::{DemoOptions, Placement, Task, run_demo};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Options of an evaluation.
 #[derive(Debug, Clone)]
@@ -65,11 +68,13 @@ impl Default for EvalOptions {
 }
 
 /// Mean ± standard deviation over trials.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Stat {
     /// Mean.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub mean: f64,
     /// Standard deviation (population).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub std: f64,
 }
 
@@ -81,20 +86,23 @@ impl Stat {
 }
 
 /// The PCA of one cell's hidden states over an episode.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PcaSummary {
     /// The cell.
     pub cell: String,
     /// Jerk of the 3-component trajectory at 10 Hz (1/s⁶).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub jerk: f64,
     /// Variance explained by each component.
+    #[serde(deserialize_with = "vec_f64_or_nan")]
     pub explained: Vec<f64>,
 }
 
 /// The scripted demonstrations replayed through the closed-loop controller.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ReplayReference {
     /// Successes / replayed demonstrations.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub success_rate: f64,
     /// TCP jerk sum (m²/s⁶).
     pub jerk: Stat,
@@ -102,8 +110,9 @@ pub struct ReplayReference {
     pub failures: BTreeMap<String, usize>,
 }
 
-/// An evaluation's results.
-#[derive(Debug, Clone, Serialize)]
+/// An evaluation's results, as `dpl eval --json` writes them (and `dpl reproduce` reads
+/// them back to resume).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvalReport {
     /// Task.
     pub task: String,
@@ -124,6 +133,7 @@ pub struct EvalReport {
     /// Trials that succeeded.
     pub successes: usize,
     /// Successes / trials.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub success_rate: f64,
     /// TCP jerk sum (m²/s⁶) over trials.
     pub jerk: Stat,
@@ -142,25 +152,26 @@ pub struct EvalReport {
     /// Hidden-state PCA of trial 0, per cell.
     pub pca: Vec<PcaSummary>,
     /// Wall-clock seconds.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub wall_seconds: f64,
     /// Simulated seconds per wall second (all trials).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub realtime_factor: f64,
 }
 
 /// The task `task_name`, refusing a checkpoint trained on another one or no trials.
 fn task_for(ckpt: &Checkpoint, task_name: &str, trials: usize) -> Result<Box<dyn Task>, Error> {
     let task = dpl_tasks::task(task_name)?;
-    if ckpt.meta.task.name != task.name() {
-        return Err(Error::Run(format!(
-            "the checkpoint was trained on task `{}`, not `{}`",
-            ckpt.meta.task.name,
-            task.name()
-        )));
-    }
+    check_task(ckpt, task.name())?;
     if trials == 0 {
         return Err(Error::Run("--trials must be at least 1".into()));
     }
     Ok(task)
+}
+
+/// The control period of a checkpoint's task (s).
+fn control_dt(ckpt: &Checkpoint) -> f64 {
+    1.0 / ckpt.meta.task.control_hz.max(1e-9)
 }
 
 /// Runs `options.trials` closed-loop trials of `ckpt` on `task_name` at the seed's
@@ -173,22 +184,19 @@ pub fn run_trials(
     options: &EvalOptions,
 ) -> Result<Vec<Trial>, Error> {
     let task = task_for(ckpt, task_name, options.trials)?;
-    let (placements, seeds, pool) = trial_setup(task.as_ref(), options)?;
-    trials_on(ckpt, task.as_ref(), options, &placements, &seeds, &pool)
+    let setup = TrialSetup::new(task.as_ref(), options)?;
+    trials_on(ckpt, task.as_ref(), options, &setup)
 }
 
-/// The trials of [`run_trials`] at given placements and scene seeds, on `pool`.
+/// The trials of [`run_trials`] at the placements and scene seeds of `setup`, on its pool.
 fn trials_on(
     ckpt: &Checkpoint,
     task: &dyn Task,
     options: &EvalOptions,
-    placements: &[dpl_tasks::Placement],
-    seeds: &[u64],
-    pool: &rayon::ThreadPool,
+    setup: &TrialSetup,
 ) -> Result<Vec<Trial>, Error> {
-    let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
     let device = dpl_model::burn::prelude::Device::default();
-    let results: Vec<Result<Trial, Error>> = pool.install(|| {
+    let results: Vec<Result<Trial, Error>> = setup.pool.install(|| {
         (0..options.trials)
             .into_par_iter()
             .map_init(
@@ -201,6 +209,7 @@ fn trials_on(
                 |state, i| {
                     let (renderer, policy) =
                         state.as_mut().map_err(|e| Error::Run(e.to_string()))?;
+                    let (p, seed) = (&setup.placements[i], setup.seeds[i]);
                     let ro = RolloutOptions {
                         frames: options.gif_dir.is_some(),
                         hidden: i == 0 && options.pca_dir.is_some(),
@@ -209,26 +218,10 @@ fn trials_on(
                         gripper_input: options.gripper_input,
                         ..RolloutOptions::default()
                     };
-                    let (p, seed) = (&placements[i], seeds[i]);
                     let mut trial = guarded(i, seed, p, || {
                         rollout(task, p, i, seed, policy, Some(renderer), ro)
                     });
-                    if let Some(dir) = &options.gif_dir
-                        && !trial.frames.is_empty()
-                    {
-                        let path = dir.join(format!("trial_{i:02}.gif"));
-                        dpl_sim::render::save_gif(&trial.frames, 100, &path)?;
-                        trial.frames.clear();
-                    }
-                    if let Some(dir) = &options.trace_dir {
-                        let path = dir.join(format!("trial_{i:02}.csv"));
-                        std::fs::write(&path, trace_csv(&trial, control_dt)).map_err(|source| {
-                            Error::Io {
-                                path: path.clone(),
-                                source,
-                            }
-                        })?;
-                    }
+                    write_trial_files(&mut trial, options, control_dt(ckpt))?;
                     Ok(trial)
                 },
             )
@@ -239,6 +232,27 @@ fn trials_on(
     Ok(trials)
 }
 
+/// A trial's GIF (its frames are dropped once written) and per-step trace, where asked for.
+fn write_trial_files(
+    trial: &mut Trial,
+    options: &EvalOptions,
+    control_dt: f64,
+) -> Result<(), Error> {
+    let i = trial.index;
+    if let Some(dir) = &options.gif_dir
+        && !trial.frames.is_empty()
+    {
+        let path = dir.join(format!("trial_{i:02}.gif"));
+        dpl_sim::render::save_gif(&trial.frames, 100, &path)?;
+        trial.frames.clear();
+    }
+    if let Some(dir) = &options.trace_dir {
+        let path = dir.join(format!("trial_{i:02}.csv"));
+        write_file(&path, trace_csv(trial, control_dt).as_bytes())?;
+    }
+    Ok(())
+}
+
 /// Evaluates a checkpoint on `task` (which must be the task it was trained on).
 pub fn evaluate(
     ckpt: &Checkpoint,
@@ -246,21 +260,19 @@ pub fn evaluate(
     options: &EvalOptions,
 ) -> Result<EvalReport, Error> {
     let task = task_for(ckpt, task_name, options.trials)?;
-    let (placements, seeds, pool) = trial_setup(task.as_ref(), options)?;
-    let control_dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
+    let task: &dyn Task = task.as_ref();
+    let setup = TrialSetup::new(task, options)?;
     let started = std::time::Instant::now();
-    let device = dpl_model::burn::prelude::Device::default();
-    let task_ref: &dyn Task = task.as_ref();
-    let mut trials = trials_on(ckpt, task_ref, options, &placements, &seeds, &pool)?;
+    let mut trials = trials_on(ckpt, task, options, &setup)?;
     let wall = started.elapsed().as_secs_f64();
     // The scripted demonstrator at the same placements: the jerk reference, and its
     // commands replayed at the model rate through the same closed loop.
-    let key = ReferenceKey::new(task.name(), options, control_dt);
+    let key = ReferenceKey::new(task.name(), options, control_dt(ckpt));
     let computed;
     let demos: &[Option<DemoReference>] = match &options.references {
         Some(r) if r.key == key && r.demos.len() >= options.trials => &r.demos[..options.trials],
         _ => {
-            computed = reference_set(task_ref, &placements, &seeds, control_dt, options, &pool);
+            computed = reference_set(task, &setup, control_dt(ckpt), options);
             &computed
         }
     };
@@ -268,9 +280,26 @@ pub fn evaluate(
         if let Some(d) = demo
             && !t.joints.is_empty()
         {
-            t.tracking_error = tracking_error(&t.joints, &d.joints, control_dt, d.dt);
+            t.tracking_error = tracking_error(&t.joints, &d.joints, control_dt(ckpt), d.dt);
         }
     }
+    let pca = match (&options.pca_dir, trials.first_mut()) {
+        (Some(dir), Some(first)) => hidden_state_pca(ckpt, task, first, dir)?,
+        _ => Vec::new(),
+    };
+    Ok(summarise(ckpt, task, options, trials, demos, pca, wall))
+}
+
+/// The report of an evaluation's trials beside the demonstrator's references.
+fn summarise(
+    ckpt: &Checkpoint,
+    task: &dyn Task,
+    options: &EvalOptions,
+    trials: Vec<Trial>,
+    demos: &[Option<DemoReference>],
+    pca: Vec<PcaSummary>,
+    wall: f64,
+) -> EvalReport {
     let demo_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.jerk).collect();
     let replays: Vec<&Trial> = demos.iter().flatten().map(|d| &d.replay).collect();
     let replay = ReplayReference {
@@ -279,46 +308,11 @@ pub fn evaluate(
         jerk: Stat::of(&finite(replays.iter().copied(), |t| t.jerk)),
         failures: failure_counts(replays.iter().copied()),
     };
-    let failures = failure_counts(&trials);
-    let mut pca = Vec::new();
-    if let (Some(dir), Some(first)) = (&options.pca_dir, trials.first_mut()) {
-        let names = Policy::from_checkpoint(ckpt, &device)?.cell_names();
-        let hidden = std::mem::take(&mut first.hidden);
-        let dt = 1.0 / ckpt.meta.task.control_hz.max(1e-9);
-        for (c, name) in names.iter().enumerate() {
-            let states: Vec<Vec<f32>> = hidden.iter().map(|h| h[c].clone()).collect();
-            let (proj, explained) = pca3(&states);
-            let jerk = jerk_sum(&proj, dt);
-            let series = (0..proj.first().map_or(0, |p| p.len()))
-                .map(|k| Series {
-                    name: format!("pc{}", k + 1),
-                    points: proj
-                        .iter()
-                        .enumerate()
-                        .map(|(t, p)| (t as f64 * dt, p[k]))
-                        .collect(),
-                })
-                .collect();
-            let plot = LinePlot {
-                title: format!("{} {} h {name} pca", task.name(), ckpt.meta.model.variant),
-                x_label: "time (s)".into(),
-                log_y: false,
-                series,
-            };
-            let path = dir.join(format!("pca_{}_{name}.png", ckpt.meta.model.variant.name()));
-            dpl_sim::render::save_png(&plot.render(640, 400), &path)?;
-            pca.push(PcaSummary {
-                cell: name.clone(),
-                jerk,
-                explained,
-            });
-        }
-    }
     let successes = trials.iter().filter(|t| t.success).count();
     // Faulted episodes have no metrics (NaN): the statistics are over the others, the
     // success rate over all.
     let simulated: f64 = finite(&trials, |t| t.duration).iter().sum();
-    Ok(EvalReport {
+    EvalReport {
         task: task.name().to_string(),
         model: ckpt.meta.model.variant.name().to_string(),
         epochs: ckpt.meta.epoch,
@@ -333,12 +327,49 @@ pub fn evaluate(
         tracking_error: Stat::of(&finite(&trials, |t| t.tracking_error)),
         demo_jerk: Stat::of(&demo_jerk),
         replay,
-        failures,
+        failures: failure_counts(&trials),
         pca,
         wall_seconds: wall,
         realtime_factor: if wall > 0.0 { simulated / wall } else { 0.0 },
         trials,
-    })
+    }
+}
+
+/// The PCA of trial `first`'s hidden states, per recurrent cell (its hidden states are
+/// taken), with the figure of every cell's trajectory in the PC1–PC2 plane written to
+/// `dir/pca_<task>_<model>.png` (the paper's Fig. 4).
+fn hidden_state_pca(
+    ckpt: &Checkpoint,
+    task: &dyn Task,
+    first: &mut Trial,
+    dir: &Path,
+) -> Result<Vec<PcaSummary>, Error> {
+    let device = dpl_model::burn::prelude::Device::default();
+    let names = Policy::from_checkpoint(ckpt, &device)?.cell_names();
+    let hidden = std::mem::take(&mut first.hidden);
+    let dt = control_dt(ckpt);
+    let mut summaries = Vec::new();
+    let mut panels = Vec::new();
+    for (c, name) in names.iter().enumerate() {
+        let states: Vec<Vec<f32>> = hidden.iter().map(|h| h[c].clone()).collect();
+        let (projected, explained) = pca(&states, 3);
+        summaries.push(PcaSummary {
+            cell: name.clone(),
+            jerk: jerk_sum(&projected, dt),
+            explained: explained.clone(),
+        });
+        panels.push(PcaPanel {
+            name: name.clone(),
+            points: projected,
+            explained,
+        });
+    }
+    let variant = ckpt.meta.model.variant;
+    let title = format!("{} model {variant}: hidden states of trial 0", task.name());
+    let figure = pca_figure(&title, &panels, dt)?;
+    let path = dir.join(format!("pca_{}_{}.png", task.name(), variant.name()));
+    dpl_sim::render::save_png(&figure, &path)?;
+    Ok(summaries)
 }
 
 /// The finite values of `metric` over `trials` (faulted episodes have NaN metrics).
@@ -412,62 +443,58 @@ pub fn references(
     control_hz: f64,
 ) -> Result<References, Error> {
     let task = dpl_tasks::task(task_name)?;
-    let (placements, seeds, pool) = trial_setup(task.as_ref(), options)?;
+    let setup = TrialSetup::new(task.as_ref(), options)?;
     let control_dt = 1.0 / control_hz.max(1e-9);
     Ok(References {
         key: ReferenceKey::new(task.name(), options, control_dt),
-        demos: reference_set(
-            task.as_ref(),
-            &placements,
-            &seeds,
-            control_dt,
-            options,
-            &pool,
-        ),
+        demos: reference_set(task.as_ref(), &setup, control_dt, options),
     })
 }
 
 /// The trials' placements and scene seeds, and the thread pool they run on.
-fn trial_setup(
-    task: &dyn Task,
-    options: &EvalOptions,
-) -> Result<(Vec<dpl_tasks::Placement>, Vec<u64>, rayon::ThreadPool), Error> {
-    let placements =
-        task.placements()?
-            .evaluation(options.trials, options.seed, options.range_scale);
-    let seeds = (0..options.trials)
-        .map(|i| {
-            options
-                .seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add(i as u64 + 1)
-        })
-        .collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
-    Ok((placements, seeds, pool))
+struct TrialSetup {
+    placements: Vec<Placement>,
+    seeds: Vec<u64>,
+    pool: rayon::ThreadPool,
 }
 
-/// [`demo_reference`] at every placement, in parallel.
+impl TrialSetup {
+    fn new(task: &dyn Task, options: &EvalOptions) -> Result<Self, Error> {
+        let placements =
+            task.placements()?
+                .evaluation(options.trials, options.seed, options.range_scale);
+        let seeds = (0..options.trials)
+            .map(|i| {
+                options
+                    .seed
+                    .wrapping_mul(1_000_003)
+                    .wrapping_add(i as u64 + 1)
+            })
+            .collect();
+        Ok(Self {
+            placements,
+            seeds,
+            pool: thread_pool(options.threads)?,
+        })
+    }
+}
+
+/// [`demo_reference`] at every placement of `setup`, in parallel.
 fn reference_set(
     task: &dyn Task,
-    placements: &[dpl_tasks::Placement],
-    seeds: &[u64],
+    setup: &TrialSetup,
     control_dt: f64,
     options: &EvalOptions,
-    pool: &rayon::ThreadPool,
 ) -> Vec<Option<DemoReference>> {
-    pool.install(|| {
+    setup.pool.install(|| {
         (0..options.trials)
             .into_par_iter()
             .map(|i| {
                 demo_reference(
                     task,
-                    &placements[i],
+                    &setup.placements[i],
                     i,
-                    seeds[i],
+                    setup.seeds[i],
                     control_dt,
                     options.interpolation,
                 )
@@ -480,7 +507,7 @@ fn reference_set(
 /// the model rate, through the closed loop. `None` when the demonstrator itself fails.
 fn demo_reference(
     task: &dyn Task,
-    placement: &dpl_tasks::Placement,
+    placement: &Placement,
     index: usize,
     seed: u64,
     control_dt: f64,

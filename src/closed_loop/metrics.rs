@@ -7,11 +7,11 @@
 //! - **attention time-varying rate** ([`attention_rate`]): the mean over points and model
 //!   steps of ‖Δp⃗‖ / Δt for the encoder's attention points in normalised image coordinates
 //!   ([0, 1]²) at the model rate (10 Hz, Δt = 0.1 s). Unit: 1/s (Table IV's [-/s]).
-//! - **PCA of hidden states** ([`pca3`]): the projection of a trajectory of hidden states onto
-//!   its first three principal components, and the jerk of that projected trajectory
+//! - **PCA of hidden states** ([`pca`]): the projection of a trajectory of hidden states onto
+//!   its first principal components, and the jerk of that projected trajectory
 //!   (Σ‖third difference / Δt³‖², unit 1/s⁶ as the states are unitless).
 
-use nalgebra::{DMatrix, SymmetricEigen};
+use nalgebra::DMatrix;
 
 /// Sum of squared third finite differences / Δt³ of a trajectory of points (any
 /// dimension: `[f64; 3]` positions, `Vec<f64>` projected states…).
@@ -58,7 +58,7 @@ pub fn attention_rate(steps: &[Vec<[f32; 2]>], dt: f64) -> f64 {
 /// 0 of 36 gives (0, 0.096), 18 of 36 gives (0.345, 0.655).
 ///
 /// ```
-/// let (lo, hi) = dpl_testbed::metrics::wilson_interval(5, 10);
+/// let (lo, hi) = dpl_testbed::closed_loop::metrics::wilson_interval(5, 10);
 /// assert!((lo - 0.2366).abs() < 1e-4 && (hi - 0.7634).abs() < 1e-4);
 /// ```
 pub fn wilson_interval(successes: usize, trials: usize) -> (f64, f64) {
@@ -85,63 +85,56 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-/// Projects `states` (rows: time, columns: units) onto their first three principal
-/// components (fewer when there are fewer units); returns the projected trajectory and
-/// the fraction of variance each component explains.
-pub fn pca3(states: &[Vec<f32>]) -> (Vec<Vec<f64>>, Vec<f64>) {
+/// Projects `states` (rows: time, columns: units) onto their first `components`
+/// principal components (fewer when there are fewer units or steps); returns the projected
+/// trajectory and the fraction of the variance each component explains.
+///
+/// The components are the right singular vectors of the mean-centred states (nalgebra's
+/// SVD), each signed so that its largest loading is positive (reproducible plots).
+pub fn pca(states: &[Vec<f32>], components: usize) -> (Vec<Vec<f64>>, Vec<f64>) {
     let t = states.len();
-    let d = states.first().map_or(0, |s| s.len());
+    let d = states.first().map_or(0, Vec::len);
     if t < 2 || d == 0 {
-        return (vec![vec![0.0; d.min(3)]; t], vec![]);
+        return (vec![vec![0.0; d.min(components)]; t], vec![]);
     }
-    let mut x = DMatrix::<f64>::zeros(t, d);
-    for (i, s) in states.iter().enumerate() {
-        for (j, &v) in s.iter().enumerate() {
-            x[(i, j)] = v as f64;
-        }
-    }
+    let mut x = DMatrix::<f64>::from_fn(t, d, |i, j| f64::from(states[i][j]));
     let mean = x.row_mean();
     for mut row in x.row_iter_mut() {
         row -= &mean;
     }
-    let cov = (x.transpose() * &x) / (t as f64 - 1.0);
-    let eig = SymmetricEigen::new(cov);
-    let mut order: Vec<usize> = (0..d).collect();
-    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let total: f64 = eig.eigenvalues.iter().map(|v| v.max(0.0)).sum();
-    let k = d.min(3);
-    let comps: Vec<usize> = order.into_iter().take(k).collect();
-    let projected = (0..t)
-        .map(|i| {
-            comps
+    let svd = x.clone().svd(false, true);
+    let Some(v_t) = svd.v_t else {
+        return (vec![vec![0.0; d.min(components)]; t], vec![]);
+    };
+    let variance: Vec<f64> = svd.singular_values.iter().map(|s| s * s).collect();
+    let total: f64 = variance.iter().sum();
+    let mut order: Vec<usize> = (0..variance.len()).collect();
+    order.sort_by(|&a, &b| variance[b].total_cmp(&variance[a]));
+    order.truncate(components.min(d));
+    let axes: Vec<Vec<f64>> = order
+        .iter()
+        .map(|&c| {
+            let v: Vec<f64> = v_t.row(c).iter().copied().collect();
+            let largest = v
                 .iter()
-                .map(|&c| {
-                    let v = eig.eigenvectors.column(c);
-                    // A sign convention for reproducible plots: largest loading positive.
-                    let sign = if v
-                        .iter()
-                        .fold(0.0f64, |m, x| if x.abs() > m.abs() { *x } else { m })
-                        < 0.0
-                    {
-                        -1.0
-                    } else {
-                        1.0
-                    };
-                    sign * x
-                        .row(i)
-                        .iter()
-                        .zip(v.iter())
-                        .map(|(a, b)| a * b)
-                        .sum::<f64>()
-                })
+                .fold(0.0f64, |m, x| if x.abs() > m.abs() { *x } else { m });
+            let sign = if largest < 0.0 { -1.0 } else { 1.0 };
+            v.into_iter().map(|x| sign * x).collect()
+        })
+        .collect();
+    let projected = x
+        .row_iter()
+        .map(|row| {
+            axes.iter()
+                .map(|a| row.iter().zip(a).map(|(p, q)| p * q).sum())
                 .collect()
         })
         .collect();
-    let explained = comps
+    let explained = order
         .iter()
         .map(|&c| {
             if total > 0.0 {
-                eig.eigenvalues[c].max(0.0) / total
+                variance[c] / total
             } else {
                 0.0
             }
@@ -229,10 +222,22 @@ mod tests {
                 vec![s, 2.0 * s, 0.01 * (t % 2) as f32, 0.0]
             })
             .collect();
-        let (proj, explained) = pca3(&states);
+        let (proj, explained) = pca(&states, 3);
         assert_eq!(proj.len(), 50);
         assert_eq!(proj[0].len(), 3);
         assert!(explained[0] > 0.99, "{explained:?}");
+        // The first component is the unit direction (1, 2, 0, 0) / √5: its projection is
+        // √5 · (s − mean s), increasing with time (largest loading positive).
+        let s = |t: usize| t as f64 / 10.0;
+        let mean_s = (0..50).map(s).sum::<f64>() / 50.0;
+        for t in [0, 17, 49] {
+            let expected = 5f64.sqrt() * (s(t) - mean_s);
+            assert!(
+                (proj[t][0] - expected).abs() < 1e-3,
+                "{} vs {expected}",
+                proj[t][0]
+            );
+        }
         let (m, s) = mean_std(&[1.0, 3.0]);
         assert_eq!((m, s), (2.0, 1.0));
     }

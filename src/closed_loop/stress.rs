@@ -5,18 +5,19 @@
 //! blow-up, NaN, IK failure) ends only its own episode. The report lists the seeds of
 //! every failure so that each one can be replayed exactly ([`replay`]).
 
+use super::rollout::{RolloutOptions, Trial, guarded, rollout};
 use crate::Error;
-use crate::plot::{draw_text, text_width};
-use crate::rollout::{RolloutOptions, Trial, guarded, rollout};
+use crate::parallel::{catch_panic, thread_pool};
+use crate::run::check_task;
+use crate::viz::heatmap::{Heatmap, heatmap};
 use dpl_model::{Checkpoint, Policy};
 use dpl_sim::render::{Renderer, RendererConfig};
-use dpl_tasks::variation::episode_seed;
+use dpl_tasks::stress::episode_seed;
 use dpl_tasks::{DemoOptions, EpisodeSpec, FailureKind, StressRanges, Task, TaskError, run_demo};
-use image::{Rgb, RgbImage};
+use image::RgbImage;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Who drives the robot.
@@ -118,6 +119,32 @@ impl TaskStress {
     }
 }
 
+impl TaskStress {
+    /// The success-versus-offset heat map of the task's episodes over the placement square
+    /// scaled by `range_scale` (the training square outlined when it is wider).
+    pub fn heatmap(&self, range_scale: f64) -> Result<RgbImage, Error> {
+        let half = dpl_tasks::task(&self.task)?.placements()?.side() / 2.0;
+        let episodes: Vec<([f64; 2], bool)> = self
+            .results
+            .iter()
+            .map(|r| ([r.spec.placement.dx, r.spec.placement.dy], r.success))
+            .collect();
+        let title = format!(
+            "{}: {}/{} succeeded ({:.1} %)",
+            self.task,
+            self.successes,
+            self.episodes,
+            100.0 * self.success_rate
+        );
+        heatmap(&Heatmap {
+            title,
+            half_side: half * range_scale.max(1e-9),
+            training_half_side: half,
+            episodes: &episodes,
+        })
+    }
+}
+
 /// A whole stress run.
 #[derive(Debug, Clone, Serialize)]
 pub struct StressReport {
@@ -213,106 +240,128 @@ pub fn run_episode(
     renderer: Option<&mut Renderer>,
     frames: bool,
 ) -> (EpisodeResult, Vec<RgbImage>) {
-    let result = |success, failure, error, progress, duration| EpisodeResult {
-        index,
-        spec: *spec,
-        success,
-        failure,
-        error,
-        progress,
-        duration,
-    };
     match policy {
-        None => {
-            const GIF_SIZE: u32 = 128;
-            let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                let options = DemoOptions {
-                    image_size: GIF_SIZE,
-                    renderer: if frames { renderer } else { None },
-                    variation: spec.variation,
-                    ..DemoOptions::default()
-                };
-                run_demo(task, &spec.placement, spec.seed, options).map_err(Box::new)
-            }));
-            match run {
-                Ok(Ok((o, rec, _))) => {
-                    let images = if frames {
-                        (0..rec.len())
-                            .filter_map(|i| rec.image(i))
-                            .filter_map(|px| RgbImage::from_raw(GIF_SIZE, GIF_SIZE, px.to_vec()))
-                            .collect()
-                    } else {
-                        Vec::new()
-                    };
-                    (
-                        result(o.success, o.failure, None, o.progress, o.duration),
-                        images,
-                    )
-                }
-                Ok(Err(e)) => {
-                    let kind = match *e {
-                        TaskError::Unreachable { .. } => FailureKind::IkFailure,
-                        _ => FailureKind::Error,
-                    };
-                    (
-                        result(false, Some(kind), Some(e.to_string()), f64::NAN, f64::NAN),
-                        Vec::new(),
-                    )
-                }
-                Err(panic) => (
-                    result(
-                        false,
-                        Some(FailureKind::Panic),
-                        Some(crate::rollout::panic_message(panic.as_ref())),
-                        f64::NAN,
-                        f64::NAN,
-                    ),
-                    Vec::new(),
-                ),
-            }
-        }
-        Some(policy) => {
-            let Some(renderer) = renderer else {
-                return (
-                    result(
-                        false,
-                        Some(FailureKind::Error),
-                        Some("a model policy needs a renderer".into()),
-                        f64::NAN,
-                        f64::NAN,
-                    ),
-                    Vec::new(),
-                );
-            };
-            let options = RolloutOptions {
-                frames,
-                variation: spec.variation,
-                ..RolloutOptions::default()
-            };
-            let mut trial: Trial = guarded(index, spec.seed, &spec.placement, || {
-                rollout(
-                    task,
-                    &spec.placement,
-                    index,
-                    spec.seed,
-                    policy,
-                    Some(renderer),
-                    options,
-                )
-            });
-            let images = std::mem::take(&mut trial.frames);
-            (
-                result(
-                    trial.success,
-                    trial.failure,
-                    trial.error,
-                    trial.progress,
-                    trial.duration,
-                ),
-                images,
-            )
+        None => scripted_episode(task, index, spec, renderer.filter(|_| frames)),
+        Some(policy) => model_episode(task, index, spec, policy, renderer, frames),
+    }
+}
+
+/// Side of the scripted episodes' GIF frames.
+const GIF_SIZE: u32 = 128;
+
+impl EpisodeResult {
+    /// An episode that ended on a fault, its measures NaN.
+    fn faulted(index: usize, spec: &EpisodeSpec, kind: FailureKind, message: String) -> Self {
+        Self {
+            index,
+            spec: *spec,
+            success: false,
+            failure: Some(kind),
+            error: Some(message),
+            progress: f64::NAN,
+            duration: f64::NAN,
         }
     }
+}
+
+/// The scripted demonstrator's episode; with a renderer, its task view for a GIF.
+fn scripted_episode(
+    task: &dyn Task,
+    index: usize,
+    spec: &EpisodeSpec,
+    renderer: Option<&mut Renderer>,
+) -> (EpisodeResult, Vec<RgbImage>) {
+    let frames = renderer.is_some();
+    let run = catch_panic(|| {
+        let options = DemoOptions {
+            image_size: GIF_SIZE,
+            renderer,
+            variation: spec.variation,
+            ..DemoOptions::default()
+        };
+        run_demo(task, &spec.placement, spec.seed, options).map_err(Box::new)
+    });
+    let (o, rec) = match run {
+        Ok(Ok((o, rec, _))) => (o, rec),
+        Ok(Err(e)) => {
+            let kind = match *e {
+                TaskError::Unreachable { .. } => FailureKind::IkFailure,
+                _ => FailureKind::Error,
+            };
+            return (
+                EpisodeResult::faulted(index, spec, kind, e.to_string()),
+                Vec::new(),
+            );
+        }
+        Err(message) => {
+            let result = EpisodeResult::faulted(index, spec, FailureKind::Panic, message);
+            return (result, Vec::new());
+        }
+    };
+    let images = if frames {
+        (0..rec.len())
+            .filter_map(|i| rec.image(i))
+            .filter_map(|px| RgbImage::from_raw(GIF_SIZE, GIF_SIZE, px.to_vec()))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let result = EpisodeResult {
+        index,
+        spec: *spec,
+        success: o.success,
+        failure: o.failure,
+        error: None,
+        progress: o.progress,
+        duration: o.duration,
+    };
+    (result, images)
+}
+
+/// A trained model's closed-loop episode, with its frames when `frames` is on.
+fn model_episode(
+    task: &dyn Task,
+    index: usize,
+    spec: &EpisodeSpec,
+    policy: &mut Policy,
+    renderer: Option<&mut Renderer>,
+    frames: bool,
+) -> (EpisodeResult, Vec<RgbImage>) {
+    let Some(renderer) = renderer else {
+        let message = "a model policy needs a renderer".to_string();
+        return (
+            EpisodeResult::faulted(index, spec, FailureKind::Error, message),
+            Vec::new(),
+        );
+    };
+    let options = RolloutOptions {
+        frames,
+        variation: spec.variation,
+        ..RolloutOptions::default()
+    };
+    let placement = &spec.placement;
+    let mut trial: Trial = guarded(index, spec.seed, placement, || {
+        rollout(
+            task,
+            placement,
+            index,
+            spec.seed,
+            policy,
+            Some(renderer),
+            options,
+        )
+    });
+    let images = std::mem::take(&mut trial.frames);
+    let result = EpisodeResult {
+        index,
+        spec: *spec,
+        success: trial.success,
+        failure: trial.failure,
+        error: trial.error,
+        progress: trial.progress,
+        duration: trial.duration,
+    };
+    (result, images)
 }
 
 /// Per-thread state of a stress run: a renderer and a policy where the policy needs them.
@@ -333,16 +382,10 @@ fn worker(policy: StressPolicy<'_>) -> Worker {
 
 /// Checks that a model policy runs on the task it was trained on.
 pub fn check_policy(policy: StressPolicy<'_>, task: &dyn Task) -> Result<(), Error> {
-    if let StressPolicy::Model(ckpt) = policy
-        && ckpt.meta.task.name != task.name()
-    {
-        return Err(Error::Run(format!(
-            "the checkpoint was trained on task `{}`, not `{}`",
-            ckpt.meta.task.name,
-            task.name()
-        )));
+    match policy {
+        StressPolicy::Model(ckpt) => check_task(ckpt, task.name()),
+        StressPolicy::Scripted => Ok(()),
     }
-    Ok(())
 }
 
 /// Runs `options.episodes` randomised episodes of each of `tasks`.
@@ -359,10 +402,7 @@ pub fn stress(
         check_policy(policy, t.as_ref())?;
     }
     let all = dpl_tasks::tasks();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::Run(format!("thread pool: {e}")))?;
+    let pool = thread_pool(options.threads)?;
     let started = std::time::Instant::now();
     let stopped = || options.stop.is_some_and(|s| s.load(Ordering::Relaxed));
     let mut reports = Vec::new();
@@ -374,56 +414,13 @@ pub fn stress(
             .iter()
             .position(|t| t.name() == task.name())
             .unwrap_or(all.len());
-        let specs: Vec<EpisodeSpec> = (0..options.episodes)
-            .map(|i| {
-                options
-                    .ranges
-                    .episode(task.as_ref(), episode_seed(options.seed, task_index, i))
-                    .map_err(Error::from)
-            })
-            .collect::<Result<_, _>>()?;
-        let task_started = std::time::Instant::now();
-        let task_ref: &dyn Task = task.as_ref();
-        let results: Vec<Option<Result<EpisodeResult, Error>>> = pool.install(|| {
-            specs
-                .par_iter()
-                .enumerate()
-                .map_init(
-                    || worker(policy),
-                    |state, (i, spec)| {
-                        if stopped() {
-                            return None;
-                        }
-                        let r = match state {
-                            Ok((renderer, policy)) => Ok(run_episode(
-                                task_ref,
-                                i,
-                                spec,
-                                policy,
-                                renderer.as_mut(),
-                                false,
-                            )
-                            .0),
-                            Err(e) => Err(Error::Run(e.to_string())),
-                        };
-                        if let Ok(r) = &r {
-                            (options.progress)(r);
-                        }
-                        Some(r)
-                    },
-                )
-                .collect()
-        });
-        let results = results
-            .into_iter()
-            .flatten()
-            .collect::<Result<Vec<_>, _>>()?;
-        reports.push(TaskStress::new(
-            task.name(),
-            options.episodes,
-            results,
-            task_started.elapsed().as_secs_f64(),
-        ));
+        reports.push(stress_task(
+            task.as_ref(),
+            task_index,
+            policy,
+            options,
+            &pool,
+        )?);
     }
     let interrupted = stopped()
         || reports.len() < tasks.len()
@@ -436,6 +433,61 @@ pub fn stress(
         tasks: reports,
         wall_seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// The episodes of one task (the `task_index`-th of the registry) on `pool`; those not yet
+/// started when the stop flag is set are skipped.
+fn stress_task(
+    task: &dyn Task,
+    task_index: usize,
+    policy: StressPolicy<'_>,
+    options: &StressOptions<'_>,
+    pool: &rayon::ThreadPool,
+) -> Result<TaskStress, Error> {
+    let stopped = || options.stop.is_some_and(|s| s.load(Ordering::Relaxed));
+    let specs: Vec<EpisodeSpec> = (0..options.episodes)
+        .map(|i| {
+            options
+                .ranges
+                .episode(task, episode_seed(options.seed, task_index, i))
+                .map_err(Error::from)
+        })
+        .collect::<Result<_, _>>()?;
+    let started = std::time::Instant::now();
+    let results: Vec<Option<Result<EpisodeResult, Error>>> = pool.install(|| {
+        specs
+            .par_iter()
+            .enumerate()
+            .map_init(
+                || worker(policy),
+                |state, (i, spec)| {
+                    if stopped() {
+                        return None;
+                    }
+                    let r = match state {
+                        Ok((renderer, policy)) => {
+                            Ok(run_episode(task, i, spec, policy, renderer.as_mut(), false).0)
+                        }
+                        Err(e) => Err(Error::Run(e.to_string())),
+                    };
+                    if let Ok(r) = &r {
+                        (options.progress)(r);
+                    }
+                    Some(r)
+                },
+            )
+            .collect()
+    });
+    let results = results
+        .into_iter()
+        .flatten()
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(TaskStress::new(
+        task.name(),
+        options.episodes,
+        results,
+        started.elapsed().as_secs_f64(),
+    ))
 }
 
 /// Replays the episode of seed `seed` (as listed in a stress report) exactly, with its
@@ -460,120 +512,4 @@ pub fn replay(
         renderer.as_mut(),
         true,
     ))
-}
-
-/// Colour of a success fraction: red (0) → yellow (0.5) → green (1).
-fn success_colour(f: f64) -> [u8; 3] {
-    let f = f.clamp(0.0, 1.0);
-    if f < 0.5 {
-        [215, (215.0 * f * 2.0) as u8, 40]
-    } else {
-        [(215.0 * (1.0 - f) * 2.0) as u8, 190, 40]
-    }
-}
-
-/// Cells per side of the success heat map.
-pub const HEATMAP_CELLS: usize = 10;
-
-/// The success-vs-offset heat map of one task: the (scaled) placement square in
-/// [`HEATMAP_CELLS`]² cells, each coloured by its success fraction (red 0 → green 1, grey:
-/// no episode), the training square outlined, titled with the task and its totals.
-pub fn heatmap(stress: &TaskStress, side: f64, range_scale: f64) -> RgbImage {
-    const CELL: u32 = 24;
-    const MARGIN: u32 = 28;
-    let n = HEATMAP_CELLS;
-    let grid = CELL * n as u32;
-    let mut img = RgbImage::from_pixel(grid + 2 * MARGIN, grid + 2 * MARGIN, Rgb([255; 3]));
-    let h = side / 2.0 * range_scale.max(1e-9);
-    let mut cells = vec![(0usize, 0usize); n * n];
-    for r in &stress.results {
-        let cell = |v: f64| (((v + h) / (2.0 * h) * n as f64).floor().max(0.0) as usize).min(n - 1);
-        let (cx, cy) = (cell(r.spec.placement.dx), cell(r.spec.placement.dy));
-        let c = &mut cells[cy * n + cx];
-        c.0 += 1;
-        c.1 += usize::from(r.success);
-    }
-    for cy in 0..n {
-        for cx in 0..n {
-            let (count, ok) = cells[cy * n + cx];
-            let colour = if count == 0 {
-                [200; 3]
-            } else {
-                success_colour(ok as f64 / count as f64)
-            };
-            // +dy up.
-            let (x0, y0) = (
-                MARGIN + cx as u32 * CELL,
-                MARGIN + (n - 1 - cy) as u32 * CELL,
-            );
-            for y in y0..y0 + CELL - 1 {
-                for x in x0..x0 + CELL - 1 {
-                    img.put_pixel(x, y, Rgb(colour));
-                }
-            }
-        }
-    }
-    // The training square.
-    if range_scale > 1.0 {
-        let half = grid as f64 / 2.0 / range_scale;
-        let c = MARGIN as f64 + grid as f64 / 2.0;
-        let (a, b) = (c - half, c + half);
-        for (p, q) in [
-            ((a, a), (b, a)),
-            ((b, a), (b, b)),
-            ((b, b), (a, b)),
-            ((a, b), (a, a)),
-        ] {
-            crate::plot::draw_line(&mut img, p, q, [0; 3], 2);
-        }
-    }
-    let title = format!(
-        "{} {}/{} ({:.1}%)",
-        stress.task,
-        stress.successes,
-        stress.episodes,
-        100.0 * stress.success_rate
-    );
-    let width = img.width() as i64;
-    let w = text_width(&title, 2);
-    draw_text(&mut img, (width - w) / 2, 8, &title, 2, [0; 3]);
-    let axis = format!("dx dy +-{:.0} mm", h * 1e3);
-    let w = text_width(&axis, 2);
-    draw_text(
-        &mut img,
-        (width - w) / 2,
-        (MARGIN + grid + 8) as i64,
-        &axis,
-        2,
-        [0; 3],
-    );
-    img
-}
-
-/// Writes `bytes` to `path` unless it exists and `force` is off (outputs are never
-/// silently replaced).
-pub fn write_new(path: &Path, bytes: &[u8], force: bool) -> Result<(), Error> {
-    crate::refuse_existing(path, force)?;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| Error::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
-    }
-    std::fs::write(path, bytes).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn colours_run_from_red_to_green() {
-        assert_eq!(success_colour(0.0), [215, 0, 40]);
-        assert_eq!(success_colour(1.0)[0], 0);
-        assert!(success_colour(0.5)[1] >= 190);
-    }
 }

@@ -1,11 +1,13 @@
 //! Generating a task's dataset of scripted demonstrations (what `dpl demos` and
-//! `dpl reproduce` write).
+//! `dpl reproduce` write), and checking the demonstrator itself on random placements
+//! (`dpl demos check`).
 
 use crate::Error;
-use dpl_sim::render::Renderer;
-use dpl_tasks::Task;
+use crate::run::files::refuse_existing;
+use dpl_sim::render::{Renderer, save_gif};
 use dpl_tasks::dataset::{Demo, Manifest, write_dataset};
-use dpl_tasks::demos;
+use dpl_tasks::{DemoOptions, Task, demos, run_demo};
+use serde::Serialize;
 use std::path::Path;
 
 /// Generates `num` demonstrations of `task` from `seed` with `image_size` images and writes
@@ -26,7 +28,7 @@ pub fn generate_dataset(
             "the number of demonstrations must be > 0".into(),
         ));
     }
-    crate::refuse_existing(dir, force)?;
+    refuse_existing(dir, force)?;
     let demos = demos::generate(task, num, seed, renderer, image_size, progress)?;
     let manifest = Manifest {
         task: task.name().to_string(),
@@ -52,4 +54,89 @@ pub fn generate_dataset(
         .collect();
     write_dataset(dir, &manifest, &demos, &names, force)?;
     Ok(demos)
+}
+
+/// Writes an animated GIF of every demonstration's task-camera frames (`size`×`size`, at
+/// the model rate) to `dir/demo_NN.gif`.
+pub fn write_demo_gifs(dir: &Path, demos: &[Demo], size: u32) -> Result<(), Error> {
+    crate::run::files::create_dir(dir)?;
+    let frame = (size * size * 3) as usize;
+    for (i, d) in demos.iter().enumerate() {
+        let low = d.recording.downsample(d.recording.image_stride.max(1));
+        let frames: Vec<image::RgbImage> = low
+            .images
+            .chunks_exact(frame)
+            .filter_map(|f| image::RgbImage::from_raw(size, size, f.to_vec()))
+            .collect();
+        save_gif(&frames, 100, dir.join(format!("demo_{i:02}.gif")))?;
+    }
+    Ok(())
+}
+
+/// One trial of the demonstrator check.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckTrial {
+    /// Trial index.
+    pub index: usize,
+    /// Prop offset (m).
+    pub dx: f64,
+    /// Prop offset (m).
+    pub dy: f64,
+    /// Whether the demonstration succeeded.
+    pub success: bool,
+    /// The task's progress at the end, in the task's unit.
+    pub progress: f64,
+    /// Why it failed.
+    pub failure: Option<String>,
+}
+
+/// The scripted demonstrator's success on a task's random evaluation placements.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckReport {
+    /// Task.
+    pub task: String,
+    /// Placements tried.
+    pub trials: usize,
+    /// Demonstrations that succeeded.
+    pub successes: usize,
+    /// successes / trials.
+    pub success_rate: f64,
+    /// Every trial.
+    pub per_trial: Vec<CheckTrial>,
+}
+
+/// Runs the scripted demonstrator at `trials` evaluation placements of `seed` (the same
+/// demonstrator seeds as a dataset of that seed); `progress` is called after each.
+pub fn check_demonstrator(
+    task: &dyn Task,
+    trials: usize,
+    seed: u64,
+    mut progress: impl FnMut(usize),
+) -> Result<CheckReport, Error> {
+    if trials == 0 {
+        return Err(Error::Run("--trials must be > 0".into()));
+    }
+    let placements = task.placements()?.evaluation(trials, seed, 1.0);
+    let mut per_trial = Vec::with_capacity(trials);
+    for (index, p) in placements.iter().enumerate() {
+        let demo_seed = demos::demo_seed(seed, index, 0);
+        let (o, _, _) = run_demo(task, p, demo_seed, DemoOptions::default())?;
+        per_trial.push(CheckTrial {
+            index,
+            dx: p.dx,
+            dy: p.dy,
+            success: o.success,
+            progress: o.progress,
+            failure: o.failure.map(|f| f.to_string()),
+        });
+        progress(index + 1);
+    }
+    let successes = per_trial.iter().filter(|t| t.success).count();
+    Ok(CheckReport {
+        task: task.name().to_string(),
+        trials,
+        successes,
+        success_rate: successes as f64 / trials as f64,
+        per_trial,
+    })
 }

@@ -102,10 +102,15 @@ fn dataset_round_trip_determinism_and_corruption() {
         "temporary directories left: {leftovers:?}"
     );
 
-    // Corruptions, each on a fresh copy of the dataset.
+    corruptions(tmp.path(), &a);
+}
+
+/// Corruptions of the dataset at `a`, each on a fresh copy under `tmp`, and the message
+/// each must give.
+fn corruptions(tmp: &Path, a: &Path) {
     let corrupt = |name: &str, f: &dyn Fn(&Path), needles: &[&str]| {
-        let d = tmp.path().join(name);
-        copy_dir(&a, &d);
+        let d = tmp.join(name);
+        copy_dir(a, &d);
         f(&d.join("train"));
         let err = read_split(&d, Split::Train).unwrap_err().to_string();
         for n in needles {

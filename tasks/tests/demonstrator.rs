@@ -29,19 +29,19 @@ fn success_count(name: &str) -> usize {
 #[test]
 fn picking_demonstrator_succeeds_on_random_placements() {
     let n = success_count("picking");
-    assert!(n >= 35, "picking: {n}/36");
+    assert_eq!(n, 36, "picking: {n}/36");
 }
 
 #[test]
 fn drawer_demonstrator_succeeds_on_random_placements() {
     let n = success_count("drawer");
-    assert!(n >= 35, "drawer: {n}/36");
+    assert_eq!(n, 36, "drawer: {n}/36");
 }
 
 #[test]
 fn door_demonstrator_succeeds_on_random_placements() {
     let n = success_count("door");
-    assert!(n >= 35, "door: {n}/36");
+    assert_eq!(n, 36, "door: {n}/36");
 }
 
 /// Plays a script with some segments changed and returns the scene at the end.

@@ -1,11 +1,17 @@
 //! Door opening: grasp the door's bar handle from above and swing the door open about its
 //! hinge.
+//!
+//! The door's scene is in [`scene`], the scripted demonstrator in [`script`], success and
+//! engagement in [`success`].
 
-use crate::script::{Script, Segment, down_pose, release_and_retreat, top_grasp};
-use crate::task::{Task, TaskScene, articulated_scene, facing_yaw};
+mod scene;
+mod script;
+mod success;
+
+use crate::script::Script;
+use crate::task::{Task, TaskScene};
 use crate::{Placement, TaskError};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 /// The door URDF shipped in `assets/props/`.
@@ -54,7 +60,7 @@ impl Task for Door {
         12.0
     }
 
-    /// From the robot's right, so the drawer's travel and the door's swing are seen side-on.
+    /// From the robot's right, so the door's swing is seen side-on.
     fn camera(&self, size: u32) -> dpl_sim::render::Camera {
         crate::task::side_camera(size)
     }
@@ -64,63 +70,29 @@ impl Task for Door {
     }
 
     fn build(&self, placement: &Placement, seed: u64) -> Result<TaskScene, TaskError> {
-        articulated_scene(
-            placement,
-            seed,
-            CENTER,
-            ("door.urdf", DOOR_URDF),
-            "door_hinge",
-        )
+        scene::build(placement, seed)
     }
 
     fn script(&self, scene: &TaskScene, rng: &mut ChaCha8Rng) -> Result<Script, TaskError> {
-        let frame = scene.props.frame;
-        let mut jitter = |mm: f64| rng.random_range(-mm..=mm) * 1e-3;
-        let yaw = facing_yaw(&frame) + jitter(30.0);
-        let offset = Vector3::new(jitter(2.0), jitter(3.0), jitter(2.0));
-        let grasp = Door::handle_at(&frame, 0.0).coords + offset;
-        let above = grasp + Vector3::new(0.0, 0.0, 0.1);
-        let swing = SWING + jitter(40.0);
-        // The handle's arc about the hinge; the hand turns with the door.
-        let arc: Vec<Isometry3<f64>> = (1..=12)
-            .map(|k| {
-                let a = swing * f64::from(k) / 12.0;
-                down_pose(Door::handle_at(&frame, a).coords + offset, yaw + a)
-            })
-            .collect();
-        let end = arc.last().map_or(grasp, |p| p.translation.vector);
-        let retreat = end + Vector3::new(0.0, 0.0, 0.1);
-        let mut dur = |base: f64| base * rng.random_range(0.8..=1.2);
-        let mut segments = top_grasp(above, grasp, yaw, &mut dur);
-        segments.push(Segment::Path {
-            name: "swing".into(),
-            poses: arc,
-            duration: dur(3.0),
-        });
-        segments.extend(release_and_retreat(retreat, yaw + swing, &mut dur));
-        Ok(Script {
-            q0: dpl_robots::panda::READY,
-            width0: dpl_robots::panda::MAX_WIDTH,
-            segments,
-        })
+        Ok(script::script(scene, rng))
     }
 
     fn prop_state(&self, scene: &TaskScene) -> Vec<f64> {
         vec![scene.joint_position()]
     }
 
+    /// The door's angle (rad).
     fn progress(&self, scene: &TaskScene) -> f64 {
         scene.joint_position()
     }
 
     /// Swung open at least [`OPEN_SUCCESS`].
     fn success(&self, scene: &TaskScene) -> bool {
-        self.progress(scene) >= OPEN_SUCCESS
+        success::opened(scene)
     }
 
     /// The gripper closed on the handle where the door's swing has taken it.
     fn engaged(&self, scene: &TaskScene) -> bool {
-        let handle = Door::handle_at(&scene.props.frame, scene.joint_position());
-        crate::task::holds(scene, &handle)
+        success::holds_handle(scene)
     }
 }

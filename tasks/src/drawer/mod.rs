@@ -1,10 +1,15 @@
 //! Drawer opening: hook the drawer's bar handle from above and pull the drawer out.
+//!
+//! The cabinet's scene is in [`scene`], the scripted demonstrator in [`script`], success
+//! and engagement in [`success`].
 
-use crate::script::{Script, Segment, down_pose, release_and_retreat, top_grasp};
-use crate::task::{Task, TaskScene, articulated_scene, facing_yaw};
+mod scene;
+mod script;
+mod success;
+
+use crate::script::Script;
+use crate::task::{Task, TaskScene};
 use crate::{Placement, TaskError};
-use nalgebra::{Point3, Vector3};
-use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 /// The cabinet URDF shipped in `assets/props/`.
@@ -50,57 +55,29 @@ impl Task for Drawer {
     }
 
     fn build(&self, placement: &Placement, seed: u64) -> Result<TaskScene, TaskError> {
-        articulated_scene(
-            placement,
-            seed,
-            CENTER,
-            ("cabinet.urdf", CABINET_URDF),
-            "drawer_slide",
-        )
+        scene::build(placement, seed)
     }
 
     fn script(&self, scene: &TaskScene, rng: &mut ChaCha8Rng) -> Result<Script, TaskError> {
-        let frame = scene.props.frame;
-        let mut jitter = |mm: f64| rng.random_range(-mm..=mm) * 1e-3;
-        let handle = frame * Point3::from(Vector3::from(HANDLE));
-        let out = frame.rotation * Vector3::x();
-        let yaw = facing_yaw(&frame) + jitter(30.0);
-        let grasp = handle.coords + Vector3::new(jitter(2.0), jitter(3.0), jitter(2.0));
-        let above = grasp + Vector3::new(0.0, 0.0, 0.1);
-        let pulled = grasp + out * (PULL + jitter(5.0));
-        let retreat = pulled + Vector3::new(0.0, 0.0, 0.1);
-        let mut dur = |base: f64| base * rng.random_range(0.8..=1.2);
-        let mut segments = top_grasp(above, grasp, yaw, &mut dur);
-        segments.push(Segment::Path {
-            name: "pull".into(),
-            poses: vec![down_pose(pulled, yaw)],
-            duration: dur(2.5),
-        });
-        segments.extend(release_and_retreat(retreat, yaw, &mut dur));
-        Ok(Script {
-            q0: dpl_robots::panda::READY,
-            width0: dpl_robots::panda::MAX_WIDTH,
-            segments,
-        })
+        Ok(script::script(scene, rng))
     }
 
     fn prop_state(&self, scene: &TaskScene) -> Vec<f64> {
         vec![scene.joint_position()]
     }
 
+    /// The drawer's travel (m).
     fn progress(&self, scene: &TaskScene) -> f64 {
         scene.joint_position()
     }
 
     /// Pulled out at least [`OPEN_SUCCESS`].
     fn success(&self, scene: &TaskScene) -> bool {
-        self.progress(scene) >= OPEN_SUCCESS
+        success::opened(scene)
     }
 
     /// The gripper closed on the handle where the drawer's travel has taken it.
     fn engaged(&self, scene: &TaskScene) -> bool {
-        let travel = scene.joint_position();
-        let handle = Vector3::new(HANDLE[0] + travel, HANDLE[1], HANDLE[2]);
-        crate::task::holds(scene, &(scene.props.frame * Point3::from(handle)))
+        success::holds_handle(scene)
     }
 }

@@ -1,10 +1,15 @@
 //! Picking: grasp a 5 cm cube from the table by friction and lift it.
+//!
+//! The cube's scene is in [`scene`], the scripted demonstrator in [`script`], success and
+//! engagement in [`success`].
 
-use crate::script::{Script, Segment, down_pose, top_grasp};
-use crate::task::{ENGAGE_DISTANCE, Props, Task, TaskScene, embedded_model, yawed};
+mod scene;
+mod script;
+mod success;
+
+use crate::script::Script;
+use crate::task::{Task, TaskScene};
 use crate::{FailureKind, Placement, TaskError};
-use nalgebra::Vector3;
-use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 /// The pick object URDF shipped in `assets/props/`.
@@ -43,98 +48,30 @@ impl Task for Picking {
     }
 
     fn build(&self, placement: &Placement, seed: u64) -> Result<TaskScene, TaskError> {
-        let (mut world, panda) = TaskScene::base(seed)?;
-        let frame = yawed(
-            CENTER[0] + placement.dx,
-            CENTER[1] + placement.dy,
-            EDGE / 2.0,
-            placement.yaw,
-        );
-        let model = embedded_model("cube.urdf", CUBE_URDF)?;
-        let robot = TaskScene::insert_prop(&mut world, &model, frame, false)?;
-        let object = robot.links.first().and_then(|l| l.body);
-        Ok(TaskScene {
-            world,
-            panda,
-            props: Props {
-                robot,
-                object,
-                joint: None,
-                frame,
-            },
-            placement: *placement,
-        })
+        scene::build(placement, seed)
     }
 
     fn script(&self, scene: &TaskScene, rng: &mut ChaCha8Rng) -> Result<Script, TaskError> {
-        let cube = scene.props.frame.translation.vector;
-        let mut jitter = |mm: f64| rng.random_range(-mm..=mm) * 1e-3;
-        // Square to the nearest pair of faces (the cube is symmetric by quarter turns), then
-        // ±0.05 rad of human-like error.
-        let faces = {
-            let q = std::f64::consts::FRAC_PI_2;
-            let a = scene.props.frame.rotation.euler_angles().2;
-            a - (a / q).round() * q
-        };
-        let yaw = faces + jitter(50.0);
-        let grasp = Vector3::new(
-            cube.x + jitter(3.0),
-            cube.y + jitter(3.0),
-            cube.z + jitter(2.0),
-        );
-        let above = grasp + Vector3::new(0.0, 0.0, 0.12);
-        let lifted = grasp + Vector3::new(jitter(5.0), jitter(5.0), 0.16);
-        let mut dur = |base: f64| base * rng.random_range(0.8..=1.2);
-        let mut segments = top_grasp(above, grasp, yaw, &mut dur);
-        segments.extend([
-            Segment::Path {
-                name: "lift".into(),
-                poses: vec![down_pose(lifted, yaw)],
-                duration: dur(1.4),
-            },
-            Segment::Pause { duration: dur(0.5) },
-        ]);
-        Ok(Script {
-            q0: dpl_robots::panda::READY,
-            width0: dpl_robots::panda::MAX_WIDTH,
-            segments,
-        })
+        Ok(script::script(scene, rng))
     }
 
     fn prop_state(&self, scene: &TaskScene) -> Vec<f64> {
-        scene
-            .props
-            .object
-            .and_then(|b| scene.body_pose(b))
-            .map_or_else(
-                || vec![f64::NAN; 7],
-                |p| {
-                    let t = p.translation.vector;
-                    let q = p.rotation;
-                    vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]
-                },
-            )
+        scene::cube_pose(scene)
     }
 
+    /// The cube's lift above the table (m).
     fn progress(&self, scene: &TaskScene) -> f64 {
-        let z = self.prop_state(scene)[2];
-        z - EDGE / 2.0
+        success::lift(scene)
     }
 
-    /// Lifted at least [`LIFT_SUCCESS`] and held between the fingers (within 3 cm of the TCP).
+    /// Lifted at least [`LIFT_SUCCESS`] and held between the fingers.
     fn success(&self, scene: &TaskScene) -> bool {
-        let s = self.prop_state(scene);
-        let cube = Vector3::new(s[0], s[1], s[2]);
-        let tcp = scene.panda.tcp_pose().translation.vector;
-        self.progress(scene) >= LIFT_SUCCESS && (cube - tcp).norm() < ENGAGE_DISTANCE
+        success::lift(scene) >= LIFT_SUCCESS && success::between_fingers(scene)
     }
 
-    /// Lifted at least 1 cm and within [`ENGAGE_DISTANCE`] of the TCP.
+    /// Lifted at least 1 cm and between the fingers.
     fn engaged(&self, scene: &TaskScene) -> bool {
-        let s = self.prop_state(scene);
-        let cube = Vector3::new(s[0], s[1], s[2]);
-        let tcp = scene.panda.tcp_pose().translation.vector;
-        self.progress(scene) >= 0.01 && (cube - tcp).norm() < ENGAGE_DISTANCE
+        success::lift(scene) >= 0.01 && success::between_fingers(scene)
     }
 
     fn miss(&self) -> FailureKind {

@@ -1,0 +1,395 @@
+//! `report.md` of `dpl reproduce`: Tables II–IV laid out as in the paper, ours beside the
+//! paper's, the demonstrator references, every run's checkpoint selection, and the
+//! figures shown inline (Markdown images, so the report reads on a code host).
+
+use super::profile::{Profile, ProfileSettings};
+use crate::closed_loop::metrics::{mean_std, wilson_interval};
+use crate::run::selection::Selection;
+use dpl_model::Variant;
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// The paper's Tables II, III, IV: (model, [picking, drawer, door]) — success %, jerk
+/// mean ± std, attention rate mean ± std.
+const PAPER_SUCCESS: [[f64; 3]; 3] = [[83.3, 13.8, 86.7], [55.5, 61.1, 86.1], [88.8, 83.3, 100.0]];
+const PAPER_JERK: [[(f64, f64); 3]; 3] = [
+    [(70.3, 6.4), (242.0, 23.2), (79.7, 2.1)],
+    [(66.9, 5.3), (194.3, 4.3), (78.9, 3.2)],
+    [(65.1, 5.3), (161.9, 4.8), (71.7, 3.2)],
+];
+const PAPER_ATTENTION: [[(f64, f64); 3]; 3] = [
+    [(0.60, 0.01), (1.79, 0.13), (0.95, 0.05)],
+    [(0.60, 0.01), (1.15, 0.81), (0.80, 0.05)],
+    [(0.40, 0.05), (0.71, 0.05), (0.80, 0.05)],
+];
+
+fn paper_index(task: &str) -> Option<usize> {
+    ["picking", "drawer", "door"]
+        .iter()
+        .position(|t| *t == task)
+}
+
+fn model_index(v: Variant) -> usize {
+    match v {
+        Variant::Single => 0,
+        Variant::Separate => 1,
+        Variant::SensoryUnion => 2,
+    }
+}
+
+/// One cell of the result tables: a task × model over seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    /// Task.
+    pub task: String,
+    /// Model.
+    pub model: String,
+    /// Success rate per seed (%).
+    pub success: Vec<f64>,
+    /// Successful trials per seed.
+    pub successes: Vec<usize>,
+    /// Trials per seed.
+    pub trials: Vec<usize>,
+    /// Mean jerk per seed.
+    pub jerk: Vec<f64>,
+    /// Mean attention rate per seed.
+    pub attention: Vec<f64>,
+    /// Demonstrator jerk (reference).
+    pub demo_jerk: f64,
+    /// Success rate (%) of the demonstrations' commands replayed at the model rate.
+    pub replay_success: f64,
+    /// Jerk of the demonstrations' commands replayed at the model rate.
+    pub replay_jerk: f64,
+    /// Epochs trained.
+    pub epochs: usize,
+    /// The epoch of the checkpoint evaluated, per seed (that of `model.ckpt` without a
+    /// selection).
+    pub evaluated_epoch: Vec<usize>,
+    /// Each seed's checkpoint selection (empty without one).
+    pub selections: Vec<Selection>,
+}
+
+/// Mean (± std over seeds when there are several) at `digits` decimals.
+fn pm(values: &[f64], digits: usize) -> String {
+    let (m, s) = mean_std(values);
+    if values.len() > 1 {
+        format!("{m:.digits$} ± {s:.digits$}")
+    } else {
+        format!("{m:.digits$}")
+    }
+}
+
+/// A reference row: its label, and its value in a task's cell.
+type ReferenceRow = (&'static str, fn(&Cell) -> f64);
+
+/// Which of the paper's tables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Table {
+    Success,
+    Jerk,
+    Attention,
+}
+
+impl Table {
+    const ALL: [Table; 3] = [Table::Success, Table::Jerk, Table::Attention];
+
+    fn title(self) -> &'static str {
+        match self {
+            Self::Success => "Table II — task success rate [%]",
+            Self::Jerk => "Table III — sum of squared jerk [m²/s⁶]",
+            Self::Attention => "Table IV — attention time-varying rate [1/s]",
+        }
+    }
+
+    /// Our cell: Table II with the 95 % Wilson interval of the pooled trials (one seed's
+    /// 36 trials cannot tell 20 % from 35 %) and, over several seeds, each seed's count
+    /// (the spread is the training's, and the mean alone hides it).
+    fn ours(self, c: &Cell) -> String {
+        match self {
+            Self::Success => {
+                let (lo, hi) = wilson_interval(c.successes.iter().sum(), c.trials.iter().sum());
+                let per_seed = if c.successes.len() > 1 {
+                    let counts: Vec<String> = c.successes.iter().map(ToString::to_string).collect();
+                    let same = c.trials.windows(2).all(|w| w[0] == w[1]);
+                    let of = if same {
+                        format!(" of {}", c.trials[0])
+                    } else {
+                        String::new()
+                    };
+                    format!(" ({}{of} per seed)", counts.join(" / "))
+                } else {
+                    String::new()
+                };
+                let (lo, hi) = (100.0 * lo, 100.0 * hi);
+                format!("{} [{lo:.0}–{hi:.0}]{per_seed}", pm(&c.success, 1))
+            }
+            Self::Jerk => pm(&c.jerk, 1),
+            Self::Attention => pm(&c.attention, 3),
+        }
+    }
+
+    fn paper(self, task: &str, model: Variant) -> String {
+        let Some(t) = paper_index(task) else {
+            return "–".into();
+        };
+        let m = model_index(model);
+        match self {
+            Self::Success => format!("{:.1}", PAPER_SUCCESS[m][t]),
+            Self::Jerk => format!("{} ± {}", PAPER_JERK[m][t].0, PAPER_JERK[m][t].1),
+            Self::Attention => {
+                format!(
+                    "{:.2} ± {:.2}",
+                    PAPER_ATTENTION[m][t].0, PAPER_ATTENTION[m][t].1
+                )
+            }
+        }
+    }
+
+    /// The reference rows under the models.
+    fn references(self) -> Vec<ReferenceRow> {
+        match self {
+            Self::Success => vec![("scripted commands replayed at 10 Hz", |c| c.replay_success)],
+            Self::Jerk => vec![
+                ("scripted demonstrations (50 Hz)", |c| c.demo_jerk),
+                ("scripted commands replayed at 10 Hz", |c| c.replay_jerk),
+            ],
+            Self::Attention => vec![],
+        }
+    }
+}
+
+/// Everything the report is written from.
+pub(super) struct ReportInput<'a> {
+    pub profile: Profile,
+    /// The models, in the tables' row order.
+    pub models: &'a [Variant],
+    /// Training seeds per cell.
+    pub seeds: usize,
+    pub settings: &'a ProfileSettings,
+    pub tasks: &'a [String],
+    pub cells: &'a [Cell],
+    /// The wall-time sentence.
+    pub wall: &'a str,
+}
+
+/// The whole `report.md`.
+pub(super) fn render_report(input: &ReportInput<'_>) -> String {
+    let mut r = String::new();
+    preamble(&mut r, input);
+    for table in Table::ALL {
+        write_table(&mut r, input, table);
+    }
+    selections(&mut r, input.cells);
+    figures(&mut r, input);
+    r
+}
+
+fn preamble(r: &mut String, input: &ReportInput<'_>) {
+    let s = input.settings;
+    let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", input.profile);
+    let _ = writeln!(
+        r,
+        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {:?} schedule, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
+        s.demos,
+        s.image_size,
+        s.image_size,
+        s.epochs,
+        s.batch_size,
+        s.learning_rate,
+        s.lr_schedule,
+        s.temperature,
+        s.trials,
+        input.seeds,
+        input.wall
+    );
+    let _ = writeln!(
+        r,
+        "Ours: mean over seeds (± std over seeds when there are several); in Table II, in brackets, the 95 % Wilson interval of the success rate over all of the cell's trials, and with several seeds each seed's successes. Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
+    );
+    if s.select_every > 0 {
+        let _ = writeln!(
+            r,
+            "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept every {} epochs from epoch {} on (and the lowest-validation-loss `model.ckpt`), the one with the most successes in {} trials at placements of their own (seed 500 + training seed; the evaluation's are at 1000 + training seed), ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
+            s.select_every, s.select_from, s.select_trials
+        );
+    }
+}
+
+fn model_label(m: Variant) -> String {
+    if m == Variant::SensoryUnion {
+        "(iii): ours".to_string()
+    } else {
+        format!("({})", m.name())
+    }
+}
+
+fn write_table(r: &mut String, input: &ReportInput<'_>, table: Table) {
+    let tasks = input.tasks;
+    let _ = writeln!(r, "## {}\n", table.title());
+    let mut header = String::from("| Model |");
+    let mut line = String::from("|---|");
+    for t in tasks {
+        let _ = write!(header, " {t} (ours) | {t} (paper) |");
+        line.push_str("---|---|");
+    }
+    let _ = writeln!(r, "{header}\n{line}");
+    for &m in input.models {
+        let mut row = format!("| {} |", model_label(m));
+        for t in tasks {
+            let ours = input
+                .cells
+                .iter()
+                .find(|c| &c.task == t && c.model == m.name())
+                .map_or("–".to_string(), |c| table.ours(c));
+            let _ = write!(row, " {ours} | {} |", table.paper(t, m));
+        }
+        let _ = writeln!(r, "{row}");
+    }
+    for (label, value) in table.references() {
+        let mut row = format!("| {label} |");
+        for t in tasks {
+            let d = input
+                .cells
+                .iter()
+                .find(|c| &c.task == t)
+                .map_or(f64::NAN, value);
+            let _ = write!(row, " {d:.1} | – |");
+        }
+        let _ = writeln!(r, "{row}");
+    }
+    let _ = writeln!(r);
+}
+
+fn selections(r: &mut String, cells: &[Cell]) {
+    if cells.iter().all(|c| c.selections.is_empty()) {
+        return;
+    }
+    let _ = writeln!(
+        r,
+        "## Checkpoint selection\n\nPer run, each candidate's epoch: successes of the selection trials (mean task progress at the end, in the task's unit); the evaluated one in bold.\n\n| Task | Model | Seed | Candidates | Evaluated epoch |\n|---|---|---|---|---|"
+    );
+    for c in cells {
+        for (seed, sel) in c.selections.iter().enumerate() {
+            let candidates: Vec<String> = sel
+                .candidates
+                .iter()
+                .enumerate()
+                .map(|(i, k)| {
+                    let text = format!(
+                        "{}: {}/{} ({:.3})",
+                        k.epoch, k.successes, sel.options.trials, k.progress
+                    );
+                    if i == sel.chosen {
+                        format!("**{text}**")
+                    } else {
+                        text
+                    }
+                })
+                .collect();
+            let _ = writeln!(
+                r,
+                "| {} | ({}) | {seed} | {} | {} |",
+                c.task,
+                c.model,
+                candidates.join(" · "),
+                sel.best().epoch
+            );
+        }
+    }
+    let _ = writeln!(r);
+}
+
+/// The figures of every task × model's first seed, inline.
+fn figures(r: &mut String, input: &ReportInput<'_>) {
+    let _ = writeln!(
+        r,
+        "## Figures\n\nFor each task × model, training seed 0: the loss curves; the hidden states of the first evaluation trial in the plane of their first two principal components, coloured by time (the paper's Fig. 4); open-loop predictions on a validation demonstration (recorded next frames with the encoder's attention points above, predicted frames with the predicted points below); and the first evaluation trial, the task camera with its attention points beside a bird's-eye view. Per-trial results are in `eval/*.csv`.\n"
+    );
+    for task in input.tasks {
+        for &m in input.models {
+            let stem = format!("{task}_{}_seed0", m.name());
+            let name = format!("{task}, model {}", model_label(m));
+            let _ = writeln!(r, "### {name}\n");
+            let _ = writeln!(r, "![{name}: loss curves](figures/{stem}_loss.png)\n");
+            let _ = writeln!(
+                r,
+                "![{name}: hidden-state PCA](figures/pca_{task}_{}.png)\n",
+                m.name()
+            );
+            let _ = writeln!(
+                r,
+                "![{name}: open-loop predictions](figures/{stem}_predictions/seq_00_strip.png)\n"
+            );
+            let _ = writeln!(
+                r,
+                "![{name}: closed-loop trial](figures/{stem}_trials/trial_00.gif)\n"
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(successes: &[usize], trials: usize) -> Cell {
+        let rate = |k: usize| 100.0 * k as f64 / trials as f64;
+        Cell {
+            task: "drawer".into(),
+            model: "iii".into(),
+            success: successes.iter().map(|&k| rate(k)).collect(),
+            successes: successes.to_vec(),
+            trials: vec![trials; successes.len()],
+            jerk: vec![1.0; successes.len()],
+            attention: vec![0.1; successes.len()],
+            demo_jerk: 1.0,
+            replay_success: 100.0,
+            replay_jerk: 1.0,
+            epochs: 2,
+            evaluated_epoch: vec![2; successes.len()],
+            selections: vec![],
+        }
+    }
+
+    fn report(seeds: usize, cell: Cell) -> String {
+        let tasks = vec!["drawer".to_string()];
+        render_report(&ReportInput {
+            profile: Profile::Smoke,
+            models: &[Variant::SensoryUnion],
+            seeds,
+            settings: &Profile::Smoke.settings(),
+            tasks: &tasks,
+            cells: &[cell],
+            wall: "",
+        })
+    }
+
+    #[test]
+    fn table_ii_gives_mean_std_pooled_interval_and_each_seeds_count() {
+        // 15, 31 and 1 of 36: mean 43.5 %, population std 34.0 %; 47 of 108 pooled, whose
+        // Wilson interval at z = 1.96 is 34.55–52.93 %.
+        let three = report(3, cell(&[15, 31, 1], 36));
+        let expected = "| (iii): ours | 43.5 ± 34.0 [35–53] (15 / 31 / 1 of 36 per seed) | 83.3 |";
+        assert!(three.contains(expected), "{expected}\nnot in\n{three}");
+        // 15 of 36: 41.7 %, interval 27.14–57.80 %.
+        let one = report(1, cell(&[15], 36));
+        assert!(
+            one.contains("| (iii): ours | 41.7 [27–58] | 83.3 |"),
+            "{one}"
+        );
+    }
+
+    #[test]
+    fn the_figures_are_linked_inline() {
+        let r = report(1, cell(&[1], 2));
+        for link in [
+            "](figures/drawer_iii_seed0_loss.png)",
+            "](figures/pca_drawer_iii.png)",
+            "](figures/drawer_iii_seed0_predictions/seq_00_strip.png)",
+            "](figures/drawer_iii_seed0_trials/trial_00.gif)",
+        ] {
+            assert!(r.contains("![drawer, model (iii): ours"), "{r}");
+            assert!(r.contains(link), "{link} not in\n{r}");
+        }
+    }
+}

@@ -1,0 +1,46 @@
+//! The picking scene: the cube on the table at the placement, free to move.
+
+use super::{CENTER, CUBE_URDF, EDGE};
+use crate::task::{Props, TaskScene, embedded_model, yawed};
+use crate::{Placement, TaskError};
+
+/// The cube resting on the table at `placement`, turned by its yaw.
+pub(super) fn build(placement: &Placement, seed: u64) -> Result<TaskScene, TaskError> {
+    let (mut world, panda) = TaskScene::base(seed)?;
+    let frame = yawed(
+        CENTER[0] + placement.dx,
+        CENTER[1] + placement.dy,
+        EDGE / 2.0,
+        placement.yaw,
+    );
+    let model = embedded_model("cube.urdf", CUBE_URDF)?;
+    let robot = TaskScene::insert_prop(&mut world, &model, frame, false)?;
+    let object = robot.links.first().and_then(|l| l.body);
+    Ok(TaskScene {
+        world,
+        panda,
+        props: Props {
+            robot,
+            object,
+            joint: None,
+            frame,
+        },
+        placement: *placement,
+    })
+}
+
+/// The cube's pose: x y z (m) and the quaternion qw qx qy qz; NaN without a cube.
+pub(super) fn cube_pose(scene: &TaskScene) -> Vec<f64> {
+    scene
+        .props
+        .object
+        .and_then(|b| scene.body_pose(b))
+        .map_or_else(
+            || vec![f64::NAN; 7],
+            |p| {
+                let t = p.translation.vector;
+                let q = p.rotation;
+                vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]
+            },
+        )
+}

@@ -1,0 +1,116 @@
+//! Every `dpl bench` subcommand once, at a tiny size: it runs, its `--json` parses and
+//! holds the keys the README documents, with finite positive speeds. No speed is judged
+//! here (speed figures belong to the benchmarks themselves, not to tests).
+
+#![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
+
+mod common;
+use common::ok;
+use serde_json::Value;
+
+fn bench(args: &[&str]) -> Value {
+    let mut argv = vec!["bench"];
+    argv.extend_from_slice(args);
+    argv.push("--json");
+    let out = ok(&argv);
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{args:?}: {e}: {out}"))
+}
+
+fn positive(v: &Value, key: &str) -> f64 {
+    let x = v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no number `{key}` in {v}"));
+    assert!(x.is_finite() && x > 0.0, "`{key}` = {x} in {v}");
+    x
+}
+
+#[test]
+fn bench_physics() {
+    let v = bench(&["physics", "--steps", "20"]);
+    positive(&v, "steps_per_second");
+    assert_eq!(v["dt"], 0.002);
+    assert_eq!(v["steps"], 20);
+}
+
+#[test]
+fn bench_render() {
+    let v = bench(&["render", "--size", "16", "--frames", "3"]);
+    positive(&v, "fps");
+    assert_eq!(v["size"], 16);
+    assert_eq!(v["frames"], 3);
+    for key in ["backend", "adapter"] {
+        assert!(v[key].as_str().is_some_and(|s| !s.is_empty()), "{key}: {v}");
+    }
+}
+
+#[test]
+fn bench_demos() {
+    let v = bench(&["demos", "--num", "1"]);
+    let results = v["results"].as_array().unwrap();
+    let tasks: Vec<&str> = results
+        .iter()
+        .map(|r| r["task"].as_str().unwrap())
+        .collect();
+    assert_eq!(tasks, ["picking", "drawer", "door"]);
+    for r in results {
+        positive(r, "demos_per_minute");
+        assert_eq!(r["demos"], 1);
+    }
+    assert!(v["backend"].is_string());
+}
+
+#[test]
+fn bench_train_with_its_breakdown() {
+    let v = bench(&[
+        "train",
+        "--batch",
+        "1",
+        "--steps",
+        "2",
+        "--iterations",
+        "1",
+        "--image-size",
+        "16",
+        "--kernels",
+        "fast",
+        "--breakdown",
+    ]);
+    let results = v["results"].as_array().unwrap();
+    let variants: Vec<&str> = results
+        .iter()
+        .map(|r| r["variant"].as_str().unwrap())
+        .collect();
+    assert_eq!(variants, ["i", "ii", "iii"]);
+    for r in results {
+        positive(r, "frames_per_second");
+        assert_eq!(r["kernels"], "fast");
+        assert!(r["backend"].as_str().unwrap().starts_with("default"));
+        assert_eq!(r["step_seconds"].as_array().unwrap().len(), 1);
+    }
+    let breakdown = v["breakdown"].as_array().unwrap();
+    assert_eq!(breakdown.len(), 3);
+    let parts: Vec<&str> = breakdown[2]["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["part"].as_str().unwrap())
+        .collect();
+    assert!(
+        parts.iter().any(|p| p.starts_with("encoder conv1")),
+        "{parts:?}"
+    );
+    assert_eq!(parts.last(), Some(&"whole training step"));
+}
+
+#[test]
+fn bench_rollout() {
+    let v = bench(&["rollout", "--task", "picking", "--trials", "1"]);
+    let results = v["results"].as_array().unwrap();
+    assert_eq!(results[0]["threads"], 1);
+    for r in results {
+        positive(r, "realtime_factor");
+        positive(r, "wall_seconds");
+        assert_eq!(r["task"], "picking");
+        assert_eq!(r["trials"], r["threads"]);
+    }
+}
