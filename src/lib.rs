@@ -13,7 +13,8 @@
 //! - [`bench`]: the speed benchmarks behind `dpl bench`;
 //! - [`robot`]: what `dpl robot` reports about a URDF;
 //! - [`scene`]: the scenes and cameras of `dpl render`;
-//! - [`parallel`]: the thread pool and the panic guard everything parallel shares.
+//! - [`parallel`]: the thread pool and the panic guard everything parallel shares;
+//! - [`machine`]: the CPU, SIMD features and device a result was measured on.
 //!
 //! Dependencies run one way: `viz` and `run` use nothing else of the crate, `closed_loop`
 //! uses them, `pipeline` uses all three.
@@ -22,6 +23,7 @@ pub mod bench;
 pub mod closed_loop;
 mod error;
 pub mod json;
+pub mod machine;
 pub mod parallel;
 pub mod pipeline;
 pub mod robot;

@@ -75,6 +75,10 @@ fn check_report(a: &Path) -> String {
         "| (iii): ours |",
         "scripted commands replayed at 10 Hz",
         "## Checkpoint selection",
+        "RMS jerk over the scripted demonstration's duration",
+        "## Does (iii) differ from the others?",
+        "Protocol 2",
+        "Measured on: ",
     ] {
         assert!(
             report.contains(needle),
@@ -85,6 +89,10 @@ fn check_report(a: &Path) -> String {
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
     assert_eq!(results["profile"], "smoke");
+    assert_eq!(results["settings"]["protocol"], 2);
+    assert!(
+        results["machine"]["cpu"].is_string() && results["machine"]["threads"].as_u64() > Some(0)
+    );
     // Table II gives each success rate with the 95 % Wilson interval of its trials,
     // read from the counts the evaluation recorded.
     for cell in results["cells"].as_array().unwrap() {
@@ -151,6 +159,15 @@ fn check_runs(a: &Path) {
         assert_eq!(cell["evaluated_epoch"][0], best["epoch"]);
         assert_eq!(cell["selections"][0], chosen);
         assert_eq!(eval["gripper_input"], "predicted");
+        // The protocol's seed families: selection at 500 + k, the test at 20000 + k.
+        assert_eq!(chosen["options"]["seed"], 500);
+        assert_eq!(eval["seed"], 20000);
+        assert!(
+            eval["rms_jerk"]["mean"]
+                .as_f64()
+                .is_some_and(f64::is_finite),
+            "{eval}"
+        );
         let csv = std::fs::read_to_string(a.join(format!("eval/drawer_{model}_seed0.csv")));
         assert_eq!(csv.unwrap().lines().count(), 3, "a header and two trials");
         assert!(
@@ -223,4 +240,55 @@ fn refuse_other_settings(a: &Path) {
         before_refusal == common::files(a),
         "the refusal changed files"
     );
+}
+
+/// What `reproduce` is asked for is checked before anything is written: unknown or repeated
+/// tasks, repeated models, too many seeds, and a directory begun under another protocol.
+#[test]
+fn bad_choices_and_other_protocols_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let attempt = |out: &Path, tasks: &[&str], models: &[Variant], seeds: usize| {
+        reproduce(&ReproduceOptions {
+            profile: Profile::Smoke,
+            tasks: tasks.iter().map(ToString::to_string).collect(),
+            models: models.to_vec(),
+            seeds,
+            out: out.to_path_buf(),
+            train_jobs: 1,
+            log: Box::new(|_: &str| {}),
+        })
+        .unwrap_err()
+        .to_string()
+    };
+    let fresh = tmp.path().join("fresh");
+    for (tasks, models, seeds, needle) in [
+        (&["drawer", "juggling"][..], &MODELS[..], 1, "juggling"),
+        (&["door", "door"][..], &MODELS[..], 1, "`door` twice"),
+        (
+            &["door"][..],
+            &[Variant::Single, Variant::Single][..],
+            1,
+            "(i) twice",
+        ),
+        (&["door"][..], &MODELS[..], 0, "1 to 500 seeds"),
+        (&["door"][..], &MODELS[..], 501, "1 to 500 seeds"),
+    ] {
+        let message = attempt(&fresh, tasks, models, seeds);
+        assert!(message.contains(needle), "`{needle}` not in {message}");
+        assert!(
+            !fresh.exists(),
+            "{needle}: the output directory was created"
+        );
+    }
+    // A directory begun under protocol 1 (whose test placements were development ones).
+    let old = tmp.path().join("old");
+    std::fs::create_dir_all(&old).unwrap();
+    let mut settings = serde_json::to_value(Profile::Smoke.settings()).unwrap();
+    settings["protocol"] = 1.into();
+    let stamp = serde_json::json!({ "profile": "smoke", "settings": settings });
+    std::fs::write(old.join("reproduce.json"), stamp.to_string()).unwrap();
+    let before = common::files(&old);
+    let message = attempt(&old, &["door"], &MODELS, 1);
+    assert!(message.contains("protocol 1 → 2"), "{message}");
+    assert!(before == common::files(&old), "the refusal changed files");
 }

@@ -107,7 +107,7 @@ pub fn print_report(r: &EvalReport) {
     }
     let (lo, hi) = dpl_testbed::closed_loop::metrics::wilson_interval(r.successes, r.trial_count);
     println!(
-        "{} model ({}): success {:.1}% ({}/{}, 95 % interval {:.0}–{:.0} %), jerk {:.1} ± {:.1} m²/s⁶ (demonstrations {:.1} ± {:.1}), attention rate {:.3} ± {:.3} /s, tracking error {:.3} ± {:.3} rad; {:.1} s wall, {:.1}× real time",
+        "{} model ({}): success {:.1}% ({}/{}, 95 % interval {:.0}–{:.0} %), jerk {:.1} ± {:.1} m²/s⁶ (demonstrations {:.1} ± {:.1}), RMS jerk {:.2} ± {:.2} m/s³ over the demonstrations' durations (demonstrations {:.2}), attention rate {:.3} ± {:.3} /s, tracking error {:.3} ± {:.3} rad; {:.1} s wall, {:.1}× real time",
         r.task,
         r.model,
         100.0 * r.success_rate,
@@ -119,6 +119,9 @@ pub fn print_report(r: &EvalReport) {
         r.jerk.std,
         r.demo_jerk.mean,
         r.demo_jerk.std,
+        r.rms_jerk.mean,
+        r.rms_jerk.std,
+        r.demo_rms_jerk.mean,
         r.attention_rate.mean,
         r.attention_rate.std,
         r.tracking_error.mean,
@@ -127,10 +130,11 @@ pub fn print_report(r: &EvalReport) {
         r.realtime_factor
     );
     println!(
-        "  reference: the scripted commands replayed at the model rate through the same loop: success {:.1}%, jerk {:.1} ± {:.1} m²/s⁶{}",
+        "  reference: the scripted commands replayed at the model rate through the same loop: success {:.1}%, jerk {:.1} ± {:.1} m²/s⁶, RMS jerk {:.2} m/s³{}",
         100.0 * r.replay.success_rate,
         r.replay.jerk.mean,
         r.replay.jerk.std,
+        r.replay.rms_jerk.mean,
         if r.replay.failures.is_empty() {
             String::new()
         } else {

@@ -18,8 +18,8 @@ pub struct SelectArgs {
     /// Trials per candidate checkpoint.
     #[arg(long, default_value_t = SelectOptions::default().trials)]
     trials: usize,
-    /// Seed of the selection placements (`dpl eval` defaults to 0 and `dpl reproduce`
-    /// evaluates at 1000 + training seed: keep this apart from the seed you report).
+    /// Seed of the selection placements (`dpl reproduce` selects at 500 + training seed and
+    /// reports at 20000 + training seed: keep this apart from the seed you report).
     #[arg(long, default_value_t = SelectOptions::default().seed)]
     seed: u64,
     /// Leave out snapshots of earlier epochs (model.ckpt is always a candidate).

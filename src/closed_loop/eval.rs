@@ -5,7 +5,7 @@
 
 use super::controller::CommandReplay;
 use super::interpolation::Interpolation;
-use super::metrics::{jerk_sum, mean_std, pca};
+use super::metrics::{jerk_sum, mean_std, pca, rms_jerk};
 use super::rollout::{GripperInput, RolloutOptions, Trial, guarded, rollout};
 use crate::Error;
 use crate::json::{f64_or_nan, vec_f64_or_nan};
@@ -83,6 +83,14 @@ impl Stat {
         let (mean, std) = mean_std(v);
         Self { mean, std }
     }
+
+    /// No values (a report from before the statistic existed).
+    fn nan() -> Self {
+        Self {
+            mean: f64::NAN,
+            std: f64::NAN,
+        }
+    }
 }
 
 /// The PCA of one cell's hidden states over an episode.
@@ -106,6 +114,9 @@ pub struct ReplayReference {
     pub success_rate: f64,
     /// TCP jerk sum (m²/s⁶).
     pub jerk: Stat,
+    /// RMS jerk (m/s³) over the jerk windows.
+    #[serde(default = "Stat::nan")]
+    pub rms_jerk: Stat,
     /// Failure reasons and their counts.
     pub failures: BTreeMap<String, usize>,
 }
@@ -137,12 +148,19 @@ pub struct EvalReport {
     pub success_rate: f64,
     /// TCP jerk sum (m²/s⁶) over trials.
     pub jerk: Stat,
+    /// RMS jerk of the TCP (m/s³) over each placement's jerk window (the scripted
+    /// demonstration's duration there), over trials.
+    #[serde(default = "Stat::nan")]
+    pub rms_jerk: Stat,
     /// Attention time-varying rate (1/s) over trials.
     pub attention_rate: Stat,
     /// Joint-space distance to the scripted demonstration (rad) over trials.
     pub tracking_error: Stat,
     /// The scripted demonstrator's jerk at the same placements (m²/s⁶).
     pub demo_jerk: Stat,
+    /// The scripted demonstrator's RMS jerk over its own duration (the jerk window, m/s³).
+    #[serde(default = "Stat::nan")]
+    pub demo_rms_jerk: Stat,
     /// The scripted demonstrations at the same placements replayed through the closed loop
     /// at the model rate (their commands sampled at 10 Hz, the same interpolation and
     /// gripper hysteresis): what a perfect imitation would score.
@@ -185,15 +203,17 @@ pub fn run_trials(
 ) -> Result<Vec<Trial>, Error> {
     let task = task_for(ckpt, task_name, options.trials)?;
     let setup = TrialSetup::new(task.as_ref(), options)?;
-    trials_on(ckpt, task.as_ref(), options, &setup)
+    trials_on(ckpt, task.as_ref(), options, &setup, &[])
 }
 
-/// The trials of [`run_trials`] at the placements and scene seeds of `setup`, on its pool.
+/// The trials of [`run_trials`] at the placements and scene seeds of `setup`, on its pool;
+/// trial i drives on through `windows[i]` seconds after a success (none: it stops there).
 fn trials_on(
     ckpt: &Checkpoint,
     task: &dyn Task,
     options: &EvalOptions,
     setup: &TrialSetup,
+    windows: &[f64],
 ) -> Result<Vec<Trial>, Error> {
     let device = dpl_model::burn::prelude::Device::default();
     let results: Vec<Result<Trial, Error>> = setup.pool.install(|| {
@@ -216,6 +236,7 @@ fn trials_on(
                         alpha: options.alpha,
                         interpolation: options.interpolation,
                         gripper_input: options.gripper_input,
+                        jerk_window: windows.get(i).copied().unwrap_or(0.0),
                         ..RolloutOptions::default()
                     };
                     let mut trial = guarded(i, seed, p, || {
@@ -254,6 +275,11 @@ fn write_trial_files(
 }
 
 /// Evaluates a checkpoint on `task` (which must be the task it was trained on).
+///
+/// The scripted demonstrator runs first at the same placements: its jerk is the reference,
+/// its commands replayed at the model rate through the same closed loop are the second
+/// reference, and its duration at each placement is that placement's jerk window — every
+/// controller's RMS jerk there is taken over the first that many seconds.
 pub fn evaluate(
     ckpt: &Checkpoint,
     task_name: &str,
@@ -262,11 +288,6 @@ pub fn evaluate(
     let task = task_for(ckpt, task_name, options.trials)?;
     let task: &dyn Task = task.as_ref();
     let setup = TrialSetup::new(task, options)?;
-    let started = std::time::Instant::now();
-    let mut trials = trials_on(ckpt, task, options, &setup)?;
-    let wall = started.elapsed().as_secs_f64();
-    // The scripted demonstrator at the same placements: the jerk reference, and its
-    // commands replayed at the model rate through the same closed loop.
     let key = ReferenceKey::new(task.name(), options, control_dt(ckpt));
     let computed;
     let demos: &[Option<DemoReference>] = match &options.references {
@@ -276,6 +297,13 @@ pub fn evaluate(
             &computed
         }
     };
+    let windows: Vec<f64> = demos
+        .iter()
+        .map(|d| d.as_ref().map_or(task.time_limit(), |d| d.duration))
+        .collect();
+    let started = std::time::Instant::now();
+    let mut trials = trials_on(ckpt, task, options, &setup, &windows)?;
+    let wall = started.elapsed().as_secs_f64();
     for (t, demo) in trials.iter_mut().zip(demos) {
         if let Some(d) = demo
             && !t.joints.is_empty()
@@ -301,11 +329,13 @@ fn summarise(
     wall: f64,
 ) -> EvalReport {
     let demo_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.jerk).collect();
+    let demo_rms_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.rms_jerk).collect();
     let replays: Vec<&Trial> = demos.iter().flatten().map(|d| &d.replay).collect();
     let replay = ReplayReference {
         success_rate: replays.iter().filter(|t| t.success).count() as f64
             / replays.len().max(1) as f64,
         jerk: Stat::of(&finite(replays.iter().copied(), |t| t.jerk)),
+        rms_jerk: Stat::of(&finite(replays.iter().copied(), |t| t.rms_jerk)),
         failures: failure_counts(replays.iter().copied()),
     };
     let successes = trials.iter().filter(|t| t.success).count();
@@ -323,9 +353,11 @@ fn summarise(
         successes,
         success_rate: successes as f64 / trials.len() as f64,
         jerk: Stat::of(&finite(&trials, |t| t.jerk)),
+        rms_jerk: Stat::of(&finite(&trials, |t| t.rms_jerk)),
         attention_rate: Stat::of(&finite(&trials, |t| t.attention_rate)),
         tracking_error: Stat::of(&finite(&trials, |t| t.tracking_error)),
         demo_jerk: Stat::of(&demo_jerk),
+        demo_rms_jerk: Stat::of(&finite_values(demo_rms_jerk)),
         replay,
         failures: failure_counts(&trials),
         pca,
@@ -372,6 +404,11 @@ fn hidden_state_pca(
     Ok(summaries)
 }
 
+/// The finite ones of `values`.
+fn finite_values(values: Vec<f64>) -> Vec<f64> {
+    values.into_iter().filter(|v| v.is_finite()).collect()
+}
+
 /// The finite values of `metric` over `trials` (faulted episodes have NaN metrics).
 fn finite<'a>(trials: impl IntoIterator<Item = &'a Trial>, metric: fn(&Trial) -> f64) -> Vec<f64> {
     trials
@@ -397,6 +434,10 @@ pub(crate) fn failure_counts<'a>(
 struct DemoReference {
     /// TCP jerk sum of the demonstration at the sensor rate (m²/s⁶).
     jerk: f64,
+    /// Its RMS jerk (m/s³).
+    rms_jerk: f64,
+    /// Its duration (s): the placement's jerk window.
+    duration: f64,
     /// Measured joints at the sensor rate.
     joints: Vec<[f32; 8]>,
     /// Sensor period (s).
@@ -520,6 +561,7 @@ fn demo_reference(
         .map(|t| [t[0] as f64, t[1] as f64, t[2] as f64])
         .collect();
     let factor = ((control_dt / rec.dt).round() as usize).max(1);
+    let duration = p.len().saturating_sub(1) as f64 * rec.dt;
     let replay = guarded(index, seed, placement, || {
         let mut controller = CommandReplay::new(rec.downsample(factor).commands)?;
         rollout(
@@ -531,12 +573,15 @@ fn demo_reference(
             None,
             RolloutOptions {
                 interpolation,
+                jerk_window: duration,
                 ..RolloutOptions::default()
             },
         )
     });
     Some(DemoReference {
         jerk: jerk_sum(&p, rec.dt),
+        rms_jerk: rms_jerk(&p, rec.dt),
+        duration,
         joints: rec.joints,
         dt: rec.dt,
         replay,
@@ -586,11 +631,11 @@ pub fn trace_csv(trial: &Trial, control_dt: f64) -> String {
 /// Per-trial CSV rows.
 pub fn trials_csv(report: &EvalReport) -> String {
     let mut s = String::from(
-        "task,model,trial,seed,dx,dy,success,progress,duration,failure,jerk,attention_rate,tracking_error\n",
+        "task,model,trial,seed,dx,dy,success,progress,duration,failure,jerk,attention_rate,tracking_error,rms_jerk\n",
     );
     for t in &report.trials {
         s.push_str(&format!(
-            "{},{},{},{},{:.4},{:.4},{},{:.4},{:.2},{},{:.6},{:.6},{:.5}\n",
+            "{},{},{},{},{:.4},{:.4},{},{:.4},{:.2},{},{:.6},{:.6},{:.5},{:.6}\n",
             report.task,
             report.model,
             t.index,
@@ -603,7 +648,8 @@ pub fn trials_csv(report: &EvalReport) -> String {
             t.failure.map_or("", |f| f.name()),
             t.jerk,
             t.attention_rate,
-            t.tracking_error
+            t.tracking_error,
+            t.rms_jerk
         ));
     }
     s

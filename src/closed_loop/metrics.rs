@@ -4,6 +4,8 @@
 //!   p⃗ₖ) / Δt³ is the third finite difference of the TCP position p⃗ (m) sampled at the sensor
 //!   rate (50 Hz, Δt = 0.02 s). Unit: m²/s⁶ (a sum of squared jerks, as Table III; the paper
 //!   writes m/s³).
+//! - **RMS jerk** ([`rms_jerk`]): √(mean of ‖j⃗ₖ‖²) over a window, in m/s³ — the paper's
+//!   unit, and independent of how long the window is.
 //! - **attention time-varying rate** ([`attention_rate`]): the mean over points and model
 //!   steps of ‖Δp⃗‖ / Δt for the encoder's attention points in normalised image coordinates
 //!   ([0, 1]²) at the model rate (10 Hz, Δt = 0.1 s). Unit: 1/s (Table IV's [-/s]).
@@ -32,6 +34,17 @@ pub fn jerk_sum<P: AsRef<[f64]>>(points: &[P], dt: f64) -> f64 {
                 .sum::<f64>()
         })
         .sum()
+}
+
+/// RMS jerk of a trajectory sampled every `dt`: √(mean over its third finite differences
+/// of ‖Δ³p / Δt³‖²), in m/s³ for positions in m. Unlike [`jerk_sum`] it does not grow with
+/// the trajectory's length: a motion of constant jerk J has RMS jerk |J| over any window.
+/// NaN for fewer than four samples.
+pub fn rms_jerk<P: AsRef<[f64]>>(points: &[P], dt: f64) -> f64 {
+    if points.len() < 4 || dt <= 0.0 {
+        return f64::NAN;
+    }
+    (jerk_sum(points, dt) / (points.len() - 3) as f64).sqrt()
 }
 
 /// Mean over points and steps of ‖Δp‖ / Δt; `steps[t][k]` is point k at step t.
@@ -72,6 +85,45 @@ pub fn wilson_interval(successes: usize, trials: usize) -> (f64, f64) {
     let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
     let half = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
     ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
+/// Fisher's exact test, two-sided, of `a` successes in `n` trials against `b` in `m`: the
+/// probability, with the margins fixed, of a table at most as likely as the observed one
+/// (the convention of R's `fisher.test` and SciPy's `fisher_exact`, with the same relative
+/// tolerance of 1e-7 for ties). 1 when there is nothing to compare.
+///
+/// ```
+/// let p = dpl_testbed::closed_loop::metrics::fisher_exact(30, 36, 10, 36);
+/// assert!((p - 3.7335e-6).abs() < 1e-9);
+/// ```
+pub fn fisher_exact(a: usize, n: usize, b: usize, m: usize) -> f64 {
+    let (a, b) = (a.min(n), b.min(m));
+    let successes = a + b;
+    let total = n + m;
+    if n == 0 || m == 0 || successes == 0 || successes == total {
+        return 1.0;
+    }
+    // ln C(k, j) from ln Γ via a running sum of logarithms (exact enough for any trial
+    // count this testbed runs).
+    let ln_fact: Vec<f64> = std::iter::once(0.0)
+        .chain((1..=total).scan(0.0, |acc, k| {
+            *acc += (k as f64).ln();
+            Some(*acc)
+        }))
+        .collect();
+    let ln_choose = |k: usize, j: usize| ln_fact[k] - ln_fact[j] - ln_fact[k - j];
+    // The probability of x successes in the first group, the margins fixed.
+    let ln_p =
+        |x: usize| ln_choose(n, x) + ln_choose(m, successes - x) - ln_choose(total, successes);
+    let lo = successes.saturating_sub(m);
+    let hi = successes.min(n);
+    let observed = ln_p(a);
+    let p: f64 = (lo..=hi)
+        .map(ln_p)
+        .filter(|&l| l <= observed + (1.0 + 1e-7f64).ln())
+        .map(f64::exp)
+        .sum();
+    p.min(1.0)
 }
 
 /// Mean and (population) standard deviation; (NaN, NaN) for no values.
@@ -169,6 +221,30 @@ mod tests {
     }
 
     #[test]
+    fn fishers_exact_test_matches_published_values() {
+        // Reference values: scipy.stats.fisher_exact([[a, n - a], [b, m - b]],
+        // alternative="two-sided") (SciPy 1.x), which follows R's fisher.test.
+        for ((a, n, b, m), expected) in [
+            ((30, 36, 10, 36), 3.733_530_833_208_897_7e-6),
+            ((21, 36, 8, 36), 3.579_887_621_580_204_3e-3),
+            ((21, 36, 1, 36), 2.280_436_901_398_3e-7),
+            ((36, 36, 0, 36), 4.519_645_926_302_555e-21),
+            ((3, 4, 1, 4), 0.485_714_285_714_285_65),
+        ] {
+            let p = fisher_exact(a, n, b, m);
+            assert!(
+                (p - expected).abs() <= 1e-9 * expected.max(1e-12),
+                "{a}/{n} vs {b}/{m}: {p} vs {expected}"
+            );
+        }
+        // Nothing to tell apart: every table is at most as likely as the observed one.
+        for (a, n, b, m) in [(5, 36, 5, 36), (1, 2, 1, 2), (0, 36, 0, 36), (3, 0, 2, 5)] {
+            let p = fisher_exact(a, n, b, m);
+            assert!((p - 1.0).abs() < 1e-12, "{a}/{n} vs {b}/{m}: {p}");
+        }
+    }
+
+    #[test]
     fn a_cubic_has_constant_jerk() {
         // p(t) = a t³ → jerk 6a everywhere; finite differences are exact for cubics.
         let (a, dt) = (0.5, 0.02);
@@ -183,17 +259,48 @@ mod tests {
         assert!((got - expect).abs() < 1e-6 * expect, "{got} vs {expect}");
     }
 
-    #[test]
-    fn minimum_jerk_segment_matches_its_closed_form() {
-        // x = D (10τ³ − 15τ⁴ + 6τ⁵): ∫ jerk² dt = 720 D² / T⁵.
-        let (d, t_total, dt) = (0.3, 2.0, 0.001);
+    /// x = D (10τ³ − 15τ⁴ + 6τ⁵), τ = t / T, sampled every `dt`.
+    fn minimum_jerk_move(d: f64, t_total: f64, dt: f64) -> Vec<[f64; 1]> {
         let n = (t_total / dt) as usize;
-        let p: Vec<[f64; 1]> = (0..=n)
+        (0..=n)
             .map(|k| {
                 let tau = k as f64 * dt / t_total;
                 [d * (10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5))]
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn rms_jerk_of_a_cubic_is_its_jerk_whatever_the_window() {
+        // p(t) = a t³ along x: jerk 6a at every instant, so the RMS over any window is 6a.
+        let (a, dt) = (0.25, 0.02);
+        let cubic = |n: usize| -> Vec<[f64; 3]> {
+            (0..n)
+                .map(|k| {
+                    let t = k as f64 * dt;
+                    [a * t * t * t, 0.0, 0.0]
+                })
+                .collect()
+        };
+        for n in [4, 50, 500] {
+            let r = rms_jerk(&cubic(n), dt);
+            assert!((r - 1.5).abs() < 1e-6, "{n} samples: {r}");
+        }
+        // A minimum-jerk move of D in T: ∫ jerk² dt = 720 D² / T⁵, so the RMS over the move
+        // is √(720 D² / T⁶).
+        let (d, t_total, dt) = (0.2, 1.5, 0.001);
+        let p = minimum_jerk_move(d, t_total, dt);
+        let expect = (720.0 * d * d / t_total.powi(6)).sqrt();
+        let r = rms_jerk(&p, dt);
+        assert!((r - expect).abs() < 0.01 * expect, "{r} vs {expect}");
+        assert!(rms_jerk(&p[..3], dt).is_nan());
+    }
+
+    #[test]
+    fn minimum_jerk_segment_matches_its_closed_form() {
+        // x = D (10τ³ − 15τ⁴ + 6τ⁵): ∫ jerk² dt = 720 D² / T⁵.
+        let (d, t_total, dt) = (0.3, 2.0, 0.001);
+        let p = minimum_jerk_move(d, t_total, dt);
         let integral = jerk_sum(&p, dt) * dt;
         let expect = 720.0 * d * d / t_total.powi(5);
         assert!(

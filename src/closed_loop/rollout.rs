@@ -25,7 +25,7 @@
 
 use super::controller::{Control, Controller, Step};
 use super::interpolation::{Interpolation, Segment};
-use super::metrics::{attention_rate, jerk_sum};
+use super::metrics::{attention_rate, jerk_sum, rms_jerk};
 use crate::Error;
 use crate::parallel::catch_panic;
 use crate::scene::CameraKind;
@@ -62,6 +62,12 @@ pub struct RolloutOptions {
     pub interpolation: Interpolation,
     /// What the controller observes as the gripper entry of the last command.
     pub gripper_input: GripperInput,
+    /// The jerk window (s): after a success the controller keeps driving until this
+    /// simulated time, so that [`Trial::rms_jerk`] covers the same window for every
+    /// controller at a placement; 0 ends the episode at success. Everything else a trial
+    /// reports (success, duration, progress, the paper's jerk sum, the recorded steps) is
+    /// as of the success.
+    pub jerk_window: f64,
 }
 
 impl Default for RolloutOptions {
@@ -73,6 +79,7 @@ impl Default for RolloutOptions {
             variation: PropVariation::default(),
             interpolation: Interpolation::default(),
             gripper_input: GripperInput::default(),
+            jerk_window: 0.0,
         }
     }
 }
@@ -121,9 +128,13 @@ pub struct Trial {
     /// The error or panic message of a [`FailureKind::Error`] / [`FailureKind::Panic`] episode.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
-    /// Jerk sum of the TCP at 50 Hz (m²/s⁶).
+    /// Jerk sum of the TCP at 50 Hz (m²/s⁶), up to the episode's end (the paper's).
     #[serde(deserialize_with = "crate::json::f64_or_nan")]
     pub jerk: f64,
+    /// RMS jerk of the TCP at 50 Hz (m/s³) over the jerk window
+    /// ([`RolloutOptions::jerk_window`]; without one, over the episode).
+    #[serde(default = "nan", deserialize_with = "crate::json::f64_or_nan")]
+    pub rms_jerk: f64,
     /// Attention time-varying rate (1/s).
     #[serde(deserialize_with = "crate::json::f64_or_nan")]
     pub attention_rate: f64,
@@ -166,6 +177,7 @@ impl Trial {
             failure: Some(failure),
             error: Some(message),
             jerk: f64::NAN,
+            rms_jerk: f64::NAN,
             attention_rate: f64::NAN,
             model_steps: 0,
             tracking_error: f64::NAN,
@@ -175,6 +187,10 @@ impl Trial {
             frames: Vec::new(),
         }
     }
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// Runs one episode so that a fault ends only that episode: an error becomes a
@@ -252,6 +268,20 @@ struct Episode<'t> {
     since_command: f64,
     last_gripper: Option<f32>,
     record: Record,
+    /// Where the record stood when the task succeeded (the episode may drive on through
+    /// the jerk window).
+    succeeded: Option<AtSuccess>,
+}
+
+/// The episode's state at its success.
+#[derive(Debug, Clone, Copy)]
+struct AtSuccess {
+    time: f64,
+    progress: f64,
+    tcp: usize,
+    points: usize,
+    steps: usize,
+    frames: usize,
 }
 
 impl<'t> Episode<'t> {
@@ -290,6 +320,7 @@ impl<'t> Episode<'t> {
             since_command: 0.0,
             last_gripper: None,
             record: Record::default(),
+            succeeded: None,
             scene,
         };
         episode.push_tcp();
@@ -330,10 +361,21 @@ impl<'t> Episode<'t> {
         controller: &mut dyn Controller,
         renderer: Option<&mut Renderer>,
     ) -> Result<Option<Ending>, Error> {
-        if self.task.success(&self.scene) {
+        let time = self.scene.world.time();
+        if self.succeeded.is_none() && self.task.success(&self.scene) {
+            self.succeeded = Some(AtSuccess {
+                time,
+                progress: self.task.progress(&self.scene),
+                tcp: self.record.tcp.len(),
+                points: self.record.points.len(),
+                steps: self.record.joints.len(),
+                frames: self.record.frames.len(),
+            });
+        }
+        if self.succeeded.is_some() && time >= self.options.jerk_window - 1e-9 {
             return Ok(Some(None));
         }
-        if self.scene.world.time() >= self.task.time_limit() - 1e-9 {
+        if time >= self.task.time_limit() - 1e-9 {
             return Ok(Some(Some(self.monitor.classify(self.task))));
         }
         let (measured, commanded, torques) = self.observed_signals();
@@ -469,17 +511,41 @@ impl<'t> Episode<'t> {
     }
 
     fn finish(self, index: usize, seed: u64, placement: &Placement, end: Ending) -> Trial {
-        let r = self.record;
+        let mut r = self.record;
+        // A success stands whatever happened in the jerk window after it.
+        let at = self.succeeded.unwrap_or(AtSuccess {
+            time: self.scene.world.time(),
+            progress: self.task.progress(&self.scene),
+            tcp: r.tcp.len(),
+            points: r.points.len(),
+            steps: r.joints.len(),
+            frames: r.frames.len(),
+        });
+        let window = if self.options.jerk_window > 0.0 {
+            let samples = (self.options.jerk_window / self.sensor_dt + 1e-6).floor() as usize + 1;
+            &r.tcp[..samples.min(r.tcp.len())]
+        } else {
+            &r.tcp[..at.tcp]
+        };
+        let rms = rms_jerk(window, self.sensor_dt);
+        r.tcp.truncate(at.tcp);
+        r.points.truncate(at.points);
+        r.joints.truncate(at.steps);
+        r.commands.truncate(at.steps);
+        r.hidden.truncate(at.steps.min(r.hidden.len()));
+        r.frames.truncate(at.frames);
+        let success = self.succeeded.is_some();
         Trial {
             index,
             seed,
             offset: [placement.dx, placement.dy],
             error: None,
-            success: end.is_none(),
-            progress: self.task.progress(&self.scene),
-            duration: self.scene.world.time(),
-            failure: end,
+            success,
+            progress: at.progress,
+            duration: at.time,
+            failure: if success { None } else { end },
             jerk: jerk_sum(&r.tcp, self.sensor_dt),
+            rms_jerk: rms,
             attention_rate: if r.points.is_empty() {
                 f64::NAN
             } else {

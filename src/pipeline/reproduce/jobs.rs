@@ -3,7 +3,8 @@
 //! and take a training before an evaluation. Every stage is skipped when an earlier
 //! invocation finished it.
 
-use super::profile::{ProfileSettings, evaluation_seed, selection_seed};
+use super::profile::ProfileSettings;
+use super::protocol::Family;
 use crate::Error;
 use crate::closed_loop::eval::{
     EvalOptions, EvalReport, References, evaluate, references, trials_csv,
@@ -226,7 +227,7 @@ fn select_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<Selection, Error>
     let s = &ctx.settings;
     let options = SelectOptions {
         trials: s.select_trials,
-        seed: selection_seed(job.seed),
+        seed: Family::Selection.seed(job.seed),
         from_epoch: s.select_from,
         threads: None,
     };
@@ -302,7 +303,7 @@ fn eval_one(job: &TrainJob, ctx: &TaskContext<'_>) -> Result<Evaluated, Error> {
     let ckpt = load_run(&job.run)?;
     let placements = EvalOptions {
         trials: ctx.settings.trials,
-        seed: evaluation_seed(seed),
+        seed: Family::Test.seed(seed),
         ..EvalOptions::default()
     };
     let shared = shared_references(ctx, seed, &placements, ckpt.meta.task.control_hz)?;

@@ -17,7 +17,7 @@
 //!
 //! With a profile that selects checkpoints (quick, paper), each run keeps a snapshot every
 //! few epochs and the one evaluated is chosen by closed-loop trials at placements of their
-//! own (seed 500 + training seed; the evaluation's are at 1000 + training seed).
+//! own; selection and evaluation draw from disjoint seed families ([`protocol`]).
 //!
 //! A directory is resumed only with the settings it was begun with: another profile (or a
 //! profile whose settings changed since) is refused with [`Error::OutputMismatch`] before
@@ -29,12 +29,14 @@
 
 mod jobs;
 pub mod profile;
+pub mod protocol;
 mod report;
 
 pub use profile::{Profile, ProfileSettings};
 pub use report::Cell;
 
 use crate::Error;
+use crate::machine::Machine;
 use crate::pipeline::datasets::generate_dataset;
 use crate::run::files::{create_dir, write_file, write_json};
 use dpl_model::Variant;
@@ -123,6 +125,29 @@ fn claim_output(out: &Path, profile: Profile, settings: &ProfileSettings) -> Res
     Ok(())
 }
 
+/// Refuses unknown or repeated tasks, repeated models, no model, and a seed count outside
+/// 1 ..= [`protocol::MAX_SEEDS`].
+fn check_choices(tasks: &[String], options: &ReproduceOptions) -> Result<(), Error> {
+    for (i, t) in tasks.iter().enumerate() {
+        dpl_tasks::task(t)?;
+        if tasks[..i].contains(t) {
+            return Err(Error::Run(format!("--tasks names `{t}` twice")));
+        }
+    }
+    for (i, m) in options.models.iter().enumerate() {
+        if options.models[..i].contains(m) {
+            return Err(Error::Run(format!("--models names ({}) twice", m.name())));
+        }
+    }
+    if options.models.is_empty() || !(1..=protocol::MAX_SEEDS).contains(&options.seeds) {
+        return Err(Error::Run(format!(
+            "reproduce needs at least one model and 1 to {} seeds",
+            protocol::MAX_SEEDS
+        )));
+    }
+    Ok(())
+}
+
 /// Runs the pipeline; returns the report's path and a one-line summary.
 pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     let settings = options.profile.settings();
@@ -131,14 +156,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     } else {
         options.tasks.clone()
     };
-    for t in &tasks {
-        dpl_tasks::task(t)?;
-    }
-    if options.models.is_empty() || options.seeds == 0 {
-        return Err(Error::Run(
-            "reproduce needs at least one model and one seed".into(),
-        ));
-    }
+    check_choices(&tasks, options)?;
     let out = &options.out;
     claim_output(out, options.profile, &settings)?;
     let reused = Reused::default();
@@ -159,7 +177,9 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
             settings.select_every > 0
         )
     );
+    let machine = Machine::current();
     let report = render_report(&ReportInput {
+        machine: &machine,
         profile: options.profile,
         models: &options.models,
         seeds: options.seeds,
@@ -173,6 +193,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     let json = serde_json::json!({
         "profile": options.profile.name(),
         "settings": settings,
+        "machine": machine,
         "cells": cells,
     });
     write_json(&out.join("results.json"), &json)?;
@@ -261,10 +282,13 @@ fn cell_of(task: &str, variant: Variant, epochs: usize, runs: Vec<Evaluated>) ->
         successes: vec![],
         trials: vec![],
         jerk: vec![],
+        rms_jerk: vec![],
         attention: vec![],
-        demo_jerk: f64::NAN,
-        replay_success: f64::NAN,
-        replay_jerk: f64::NAN,
+        demo_jerk: vec![],
+        replay_success: vec![],
+        replay_jerk: vec![],
+        demo_rms_jerk: vec![],
+        replay_rms_jerk: vec![],
         epochs,
         evaluated_epoch: vec![],
         selections: vec![],
@@ -274,10 +298,13 @@ fn cell_of(task: &str, variant: Variant, epochs: usize, runs: Vec<Evaluated>) ->
         cell.successes.push(report.successes);
         cell.trials.push(report.trial_count);
         cell.jerk.push(report.jerk.mean);
+        cell.rms_jerk.push(report.rms_jerk.mean);
+        cell.demo_rms_jerk.push(report.demo_rms_jerk.mean);
+        cell.replay_rms_jerk.push(report.replay.rms_jerk.mean);
         cell.attention.push(report.attention_rate.mean);
-        cell.demo_jerk = report.demo_jerk.mean;
-        cell.replay_success = 100.0 * report.replay.success_rate;
-        cell.replay_jerk = report.replay.jerk.mean;
+        cell.demo_jerk.push(report.demo_jerk.mean);
+        cell.replay_success.push(100.0 * report.replay.success_rate);
+        cell.replay_jerk.push(report.replay.jerk.mean);
         cell.evaluated_epoch.push(report.epochs);
         cell.selections.extend(selection);
     }

@@ -1,7 +1,8 @@
 //! The profiles of `dpl reproduce`: how many demonstrations, how long a training, which
-//! checkpoints are candidates and how many trials — and the placement seeds each stage
-//! draws from.
+//! checkpoints are candidates and how many trials. The placement seeds each stage draws
+//! from are the protocol's ([`super::protocol`]).
 
+use super::protocol::PROTOCOL_VERSION;
 use dpl_model::LrSchedule;
 use serde::{Deserialize, Serialize};
 
@@ -54,6 +55,8 @@ pub struct ProfileSettings {
     pub select_from: usize,
     /// Selection trials per candidate.
     pub select_trials: usize,
+    /// The version of the evaluation protocol (its placement-seed families).
+    pub protocol: u32,
 }
 
 impl Profile {
@@ -72,6 +75,7 @@ impl Profile {
                 select_every: 5,
                 select_from: 35,
                 select_trials: 8,
+                protocol: PROTOCOL_VERSION,
             },
             Self::Paper => ProfileSettings {
                 demos: 24,
@@ -85,6 +89,7 @@ impl Profile {
                 select_every: 100,
                 select_from: 500,
                 select_trials: 12,
+                protocol: PROTOCOL_VERSION,
             },
             Self::Smoke => ProfileSettings {
                 demos: 6,
@@ -98,6 +103,7 @@ impl Profile {
                 select_every: 1,
                 select_from: 1,
                 select_trials: 1,
+                protocol: PROTOCOL_VERSION,
             },
         }
     }
@@ -116,15 +122,4 @@ impl Profile {
     pub fn name(self) -> String {
         format!("{self:?}").to_lowercase()
     }
-}
-
-/// The seed of a training seed's selection placements (the evaluation's are at
-/// [`evaluation_seed`]).
-pub fn selection_seed(seed: usize) -> u64 {
-    500 + seed as u64
-}
-
-/// The seed of a training seed's evaluation placements.
-pub fn evaluation_seed(seed: usize) -> u64 {
-    1000 + seed as u64
 }

@@ -3,7 +3,8 @@
 //! figures shown inline (Markdown images, so the report reads on a code host).
 
 use super::profile::{Profile, ProfileSettings};
-use crate::closed_loop::metrics::{mean_std, wilson_interval};
+use crate::closed_loop::metrics::{fisher_exact, mean_std, wilson_interval};
+use crate::machine::Machine;
 use crate::run::selection::Selection;
 use dpl_model::Variant;
 use serde::Serialize;
@@ -50,16 +51,23 @@ pub struct Cell {
     pub successes: Vec<usize>,
     /// Trials per seed.
     pub trials: Vec<usize>,
-    /// Mean jerk per seed.
+    /// Mean jerk sum per seed (the paper's Table III).
     pub jerk: Vec<f64>,
+    /// Mean RMS jerk per seed over the placements' jerk windows (m/s³).
+    pub rms_jerk: Vec<f64>,
     /// Mean attention rate per seed.
     pub attention: Vec<f64>,
-    /// Demonstrator jerk (reference).
-    pub demo_jerk: f64,
-    /// Success rate (%) of the demonstrations' commands replayed at the model rate.
-    pub replay_success: f64,
-    /// Jerk of the demonstrations' commands replayed at the model rate.
-    pub replay_jerk: f64,
+    /// Demonstrator jerk (reference) at each seed's test placements.
+    pub demo_jerk: Vec<f64>,
+    /// Success rate (%) of the demonstrations' commands replayed at the model rate, per
+    /// seed.
+    pub replay_success: Vec<f64>,
+    /// Jerk of the demonstrations' commands replayed at the model rate, per seed.
+    pub replay_jerk: Vec<f64>,
+    /// The demonstrations' RMS jerk over their duration, per seed.
+    pub demo_rms_jerk: Vec<f64>,
+    /// The replayed commands' RMS jerk over the same windows, per seed.
+    pub replay_rms_jerk: Vec<f64>,
     /// Epochs trained.
     pub epochs: usize,
     /// The epoch of the checkpoint evaluated, per seed (that of `model.ckpt` without a
@@ -79,24 +87,34 @@ fn pm(values: &[f64], digits: usize) -> String {
     }
 }
 
-/// A reference row: its label, and its value in a task's cell.
-type ReferenceRow = (&'static str, fn(&Cell) -> f64);
+/// A reference row: its label, and its per-seed values in a task's cell (the row shows
+/// their mean: every seed's placements count, not the last seed's).
+type ReferenceRow = (&'static str, fn(&Cell) -> &[f64]);
 
 /// Which of the paper's tables.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Table {
     Success,
     Jerk,
+    RmsJerk,
     Attention,
 }
 
 impl Table {
-    const ALL: [Table; 3] = [Table::Success, Table::Jerk, Table::Attention];
+    const ALL: [Table; 4] = [
+        Table::Success,
+        Table::Jerk,
+        Table::RmsJerk,
+        Table::Attention,
+    ];
 
     fn title(self) -> &'static str {
         match self {
             Self::Success => "Table II — task success rate [%]",
             Self::Jerk => "Table III — sum of squared jerk [m²/s⁶]",
+            Self::RmsJerk => {
+                "Table III, length-independent — RMS jerk over the scripted demonstration's duration at each placement [m/s³]"
+            }
             Self::Attention => "Table IV — attention time-varying rate [1/s]",
         }
     }
@@ -124,18 +142,20 @@ impl Table {
                 format!("{} [{lo:.0}–{hi:.0}]{per_seed}", pm(&c.success, 1))
             }
             Self::Jerk => pm(&c.jerk, 1),
+            Self::RmsJerk => pm(&c.rms_jerk, 2),
             Self::Attention => pm(&c.attention, 3),
         }
     }
 
     fn paper(self, task: &str, model: Variant) -> String {
-        let Some(t) = paper_index(task) else {
+        let Some(t) = paper_index(task).filter(|_| self != Self::RmsJerk) else {
             return "–".into();
         };
         let m = model_index(model);
         match self {
             Self::Success => format!("{:.1}", PAPER_SUCCESS[m][t]),
             Self::Jerk => format!("{} ± {}", PAPER_JERK[m][t].0, PAPER_JERK[m][t].1),
+            Self::RmsJerk => "–".into(),
             Self::Attention => {
                 format!(
                     "{:.2} ± {:.2}",
@@ -148,10 +168,16 @@ impl Table {
     /// The reference rows under the models.
     fn references(self) -> Vec<ReferenceRow> {
         match self {
-            Self::Success => vec![("scripted commands replayed at 10 Hz", |c| c.replay_success)],
+            Self::Success => vec![("scripted commands replayed at 10 Hz", |c| &c.replay_success)],
             Self::Jerk => vec![
-                ("scripted demonstrations (50 Hz)", |c| c.demo_jerk),
-                ("scripted commands replayed at 10 Hz", |c| c.replay_jerk),
+                ("scripted demonstrations (50 Hz)", |c| &c.demo_jerk),
+                ("scripted commands replayed at 10 Hz", |c| &c.replay_jerk),
+            ],
+            Self::RmsJerk => vec![
+                ("scripted demonstrations (50 Hz)", |c| &c.demo_rms_jerk),
+                ("scripted commands replayed at 10 Hz", |c| {
+                    &c.replay_rms_jerk
+                }),
             ],
             Self::Attention => vec![],
         }
@@ -170,6 +196,8 @@ pub(super) struct ReportInput<'a> {
     pub cells: &'a [Cell],
     /// The wall-time sentence.
     pub wall: &'a str,
+    /// What the results were measured on.
+    pub machine: &'a Machine,
 }
 
 /// The whole `report.md`.
@@ -179,6 +207,7 @@ pub(super) fn render_report(input: &ReportInput<'_>) -> String {
     for table in Table::ALL {
         write_table(&mut r, input, table);
     }
+    comparisons(&mut r, input);
     selections(&mut r, input.cells);
     figures(&mut r, input);
     r
@@ -206,13 +235,76 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         r,
         "Ours: mean over seeds (± std over seeds when there are several); in Table II, in brackets, the 95 % Wilson interval of the success rate over all of the cell's trials, and with several seeds each seed's successes. Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
     );
+    let _ = writeln!(
+        r,
+        "Protocol {}: every number here comes from *test* placements (seeds 20000 + training seed), which nothing else draws from; checkpoints are chosen at *selection* placements (seeds 500 + training seed); settings are chosen at *development* placements (every other seed). See docs/evaluation.md.\n",
+        s.protocol
+    );
     if s.select_every > 0 {
         let _ = writeln!(
             r,
-            "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept every {} epochs from epoch {} on (and the lowest-validation-loss `model.ckpt`), the one with the most successes in {} trials at placements of their own (seed 500 + training seed; the evaluation's are at 1000 + training seed), ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
+            "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept every {} epochs from epoch {} on (and the lowest-validation-loss `model.ckpt`), the one with the most successes in {} selection trials, ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
             s.select_every, s.select_from, s.select_trials
         );
     }
+    let _ = writeln!(
+        r,
+        "Measured on: {}. Results are bit-identical for the same seeds on the same CPU family only (AVX2 and AVX-512 matrix kernels round differently).\n",
+        input.machine.describe()
+    );
+}
+
+/// Per task, Fisher's exact test (two-sided, on the pooled successes of all seeds) of
+/// (iii) against each other model.
+fn comparisons(r: &mut String, input: &ReportInput<'_>) {
+    let pooled = |task: &str, m: Variant| {
+        input
+            .cells
+            .iter()
+            .find(|c| c.task == task && c.model == m.name())
+            .map(|c| {
+                (
+                    c.successes.iter().sum::<usize>(),
+                    c.trials.iter().sum::<usize>(),
+                )
+            })
+    };
+    let others: Vec<Variant> = input
+        .models
+        .iter()
+        .copied()
+        .filter(|&m| m != Variant::SensoryUnion)
+        .collect();
+    if !input.models.contains(&Variant::SensoryUnion) || others.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        r,
+        "## Does (iii) differ from the others?\n\nFisher's exact test, two-sided, on each cell's successes pooled over its seeds: the probability of a difference at least this large if the two models succeeded equally often.\n"
+    );
+    let mut header = String::from("| Task | (iii) |");
+    let mut line = String::from("|---|---|");
+    for m in &others {
+        let _ = write!(header, " ({}) | p, (iii) vs ({}) |", m.name(), m.name());
+        line.push_str("---|---|");
+    }
+    let _ = writeln!(r, "{header}\n{line}");
+    for t in input.tasks {
+        let Some((a, n)) = pooled(t, Variant::SensoryUnion) else {
+            continue;
+        };
+        let mut row = format!("| {t} | {a}/{n} |");
+        for &m in &others {
+            match pooled(t, m) {
+                Some((b, k)) => {
+                    let _ = write!(row, " {b}/{k} | {:.2e} |", fisher_exact(a, n, b, k));
+                }
+                None => row.push_str(" – | – |"),
+            }
+        }
+        let _ = writeln!(r, "{row}");
+    }
+    let _ = writeln!(r);
 }
 
 fn model_label(m: Variant) -> String {
@@ -252,7 +344,7 @@ fn write_table(r: &mut String, input: &ReportInput<'_>, table: Table) {
                 .cells
                 .iter()
                 .find(|c| &c.task == t)
-                .map_or(f64::NAN, value);
+                .map_or(f64::NAN, |c| mean_std(value(c)).0);
             let _ = write!(row, " {d:.1} | – |");
         }
         let _ = writeln!(r, "{row}");
@@ -341,10 +433,13 @@ mod tests {
             successes: successes.to_vec(),
             trials: vec![trials; successes.len()],
             jerk: vec![1.0; successes.len()],
+            rms_jerk: vec![1.0; successes.len()],
+            demo_rms_jerk: vec![1.0; successes.len()],
+            replay_rms_jerk: vec![1.0; successes.len()],
             attention: vec![0.1; successes.len()],
-            demo_jerk: 1.0,
-            replay_success: 100.0,
-            replay_jerk: 1.0,
+            demo_jerk: vec![1.0; successes.len()],
+            replay_success: vec![100.0; successes.len()],
+            replay_jerk: vec![1.0; successes.len()],
             epochs: 2,
             evaluated_epoch: vec![2; successes.len()],
             selections: vec![],
@@ -361,6 +456,7 @@ mod tests {
             tasks: &tasks,
             cells: &[cell],
             wall: "",
+            machine: &Machine::current(),
         })
     }
 
