@@ -12,15 +12,19 @@ use clap::Parser;
 /// fresh `mmap`, so its pages are faulted in and zeroed again on each use, and freed heap
 /// tops are trimmed: measured 3.4 million page faults and ~40 % of the CPU time in the
 /// kernel for 12 training steps. Serving large blocks from the heap (`M_MMAP_MAX` = 0;
-/// glibc still falls back to `mmap` when the heap cannot grow) and trimming it only above
-/// 1 GiB keeps that memory in the process for reuse: 0.19 million faults, ~2 % in the
-/// kernel, about twice the training throughput (docs/performance.md). The process keeps
-/// its peak heap (~0.7 GB for `dpl bench train`) until it exits. Variables the user sets
+/// glibc still falls back to `mmap` when the heap cannot grow) keeps that memory in the
+/// process for reuse: 0.19 million faults, ~2 % in the kernel, about twice the training
+/// throughput (docs/performance.md). The heap is never trimmed (`M_TRIM_THRESHOLD` = −1):
+/// a trim threshold of 1 GiB still gave a real epoch — batches of different lengths, a
+/// peak heap of ~1.7 GB at 64 px — 5.0 million faults for 12 steps and 18 s per epoch,
+/// against 0.5 million and 11.3 s untrimmed (`dpl bench epoch`, docs/performance.md). The
+/// process keeps its peak heap until it exits. Variables the user sets
 /// (`MALLOC_MMAP_MAX_`, `MALLOC_TRIM_THRESHOLD_`) take precedence.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 #[allow(unsafe_code)]
 fn tune_allocator() {
-    const TRIM_THRESHOLD: libc::c_int = 1 << 30;
+    // −1: never trim (mallopt(3)).
+    const TRIM_THRESHOLD: libc::c_int = -1;
     if std::env::var_os("MALLOC_MMAP_MAX_").is_none() {
         // SAFETY: mallopt only sets an allocator parameter; it runs first thing in `main`,
         // before this process starts any other thread.

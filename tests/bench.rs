@@ -1,6 +1,7 @@
-//! Every `dpl bench` subcommand once, at a tiny size: it runs, its `--json` parses and
-//! holds the keys the README documents, with finite positive speeds. No speed is judged
-//! here (speed figures belong to the benchmarks themselves, not to tests).
+//! Every `dpl bench` subcommand once, at a tiny size (`epoch` on a 16-px dataset): it
+//! runs, its `--json` parses and holds the keys the README documents, with finite positive
+//! speeds. No speed is judged here (speed figures belong to the benchmarks themselves, not
+//! to tests).
 
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
 
@@ -113,4 +114,49 @@ fn bench_rollout() {
         assert_eq!(r["task"], "picking");
         assert_eq!(r["trials"], r["threads"]);
     }
+}
+
+#[test]
+fn bench_epoch_on_a_real_dataset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let d = data.to_str().unwrap();
+    ok(&[
+        "demos",
+        "--task",
+        "picking",
+        "--num",
+        "6",
+        "--image-size",
+        "16",
+        "--out",
+        d,
+    ]);
+    let v = bench(&[
+        "epoch", "--data", d, "--model", "i", "--epochs", "1", "--batch", "3",
+    ]);
+    assert_eq!(
+        (v["task"].as_str(), v["variant"].as_str()),
+        (Some("picking"), Some("i"))
+    );
+    assert_eq!(
+        (v["image_size"].as_u64(), v["sequences"].as_u64()),
+        (Some(16), Some(5))
+    );
+    let e = &v["results"][0];
+    let seconds = positive(e, "seconds");
+    positive(e, "frames_per_second");
+    let parts: f64 = ["batches", "steps", "validation", "checkpoints"]
+        .iter()
+        .map(|k| positive(e, k))
+        .sum();
+    assert!(
+        parts <= seconds * 1.001,
+        "{parts} s of parts in a {seconds} s epoch"
+    );
+    let (real, computed) = (
+        e["true_frames"].as_u64().unwrap(),
+        e["computed_frames"].as_u64().unwrap(),
+    );
+    assert!(real > 0 && real <= computed, "{real} of {computed}");
 }

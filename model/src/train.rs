@@ -149,6 +149,22 @@ impl LossLog {
     }
 }
 
+/// Where an epoch's wall time went (s), and how many of the frames it computed were real
+/// (a batch is padded to its longest sequence; the loss masks the padding).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EpochTimes {
+    /// Assembling the mini-batches (u8 → normalised tensors, noise).
+    pub batches: f64,
+    /// The training steps: forward, backward, optimizer.
+    pub steps: f64,
+    /// The validation pass.
+    pub validation: f64,
+    /// Frames the steps computed (batch × its longest sequence, summed).
+    pub computed_frames: usize,
+    /// Frames of the sequences' true lengths.
+    pub true_frames: usize,
+}
+
 /// What one epoch did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpochLog {
@@ -422,6 +438,16 @@ impl Trainer {
         train: &Sequences,
         validation: Option<&Sequences>,
     ) -> Result<EpochLog, TrainError> {
+        self.run_epoch_timed(train, validation).map(|(log, _)| log)
+    }
+
+    /// [`Trainer::run_epoch`], and where its time went. The times are not part of the
+    /// history (a checkpoint's bytes depend on the seed only).
+    pub fn run_epoch_timed(
+        &mut self,
+        train: &Sequences,
+        validation: Option<&Sequences>,
+    ) -> Result<(EpochLog, EpochTimes), TrainError> {
         self.check_data(train)?;
         if let Some(v) = validation {
             self.check_data(v)?;
@@ -439,13 +465,20 @@ impl Trainer {
             .config
             .lr_schedule
             .rate(self.config.learning_rate, epoch, self.config.epochs);
+        let mut times = EpochTimes::default();
         for idx in batches {
+            let started = std::time::Instant::now();
             let (inputs, targets) = train.batch(
                 idx,
                 &self.normalization,
                 Some((&self.config.noise, &mut r)),
                 &self.device,
             )?;
+            let assembled = std::time::Instant::now();
+            times.batches += (assembled - started).as_secs_f64();
+            let longest = idx.iter().map(|&i| train.lengths()[i]).max().unwrap_or(0);
+            times.computed_frames += idx.len() * longest;
+            times.true_frames += idx.iter().map(|&i| train.lengths()[i]).sum::<usize>();
             let terms = self.model.sequence_loss(&inputs, &targets, &weights);
             let l = LossLog::from_terms(&terms);
             if !l.is_finite() {
@@ -458,11 +491,15 @@ impl Trainer {
             let grads = GradientsParams::from_grads(terms.total.backward(), &self.model);
             self.model = self.optim.step(lr, self.model.clone(), grads);
             self.steps += 1;
+            let _ = self.device.sync();
+            times.steps += assembled.elapsed().as_secs_f64();
         }
+        let started = std::time::Instant::now();
         let validation = match validation {
             Some(v) => Some(self.evaluate(v)?),
             None => None,
         };
+        times.validation = started.elapsed().as_secs_f64();
         let entry = EpochLog {
             epoch,
             steps: self.steps,
@@ -470,7 +507,7 @@ impl Trainer {
             validation,
         };
         self.history.push(entry);
-        Ok(entry)
+        Ok((entry, times))
     }
 
     /// Mean clean loss over `data` (no gradients kept).

@@ -1,10 +1,13 @@
 //! The speed benchmarks behind `dpl bench`: physics steps, rendered frames, scripted
-//! demonstrations, training steps and closed-loop trials per second. Each returns its
+//! demonstrations, training steps, whole training epochs on a dataset and closed-loop
+//! trials per second. Each returns its
 //! measurement as a serialisable record (what `--json` prints); tests never time anything,
 //! they only run each benchmark once at a tiny size.
 
+mod epoch;
 mod train;
 
+pub use epoch::{EpochBench, EpochBenchOptions, EpochResult, epoch};
 pub use train::{
     Backend, Breakdown, BreakdownRow, TrainBench, TrainBenchOptions, TrainResult, train,
 };

@@ -81,6 +81,26 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Whole training epochs on a real dataset as `dpl train` runs them (mini-batch
+    /// assembly, steps, validation, checkpoint writes), each part timed.
+    Epoch {
+        /// Dataset directory (written by `dpl demos`).
+        #[arg(long)]
+        data: std::path::PathBuf,
+        /// Recurrent part.
+        #[arg(long, value_enum, default_value = "iii")]
+        model: dpl_model::Variant,
+        /// Epochs to time.
+        #[arg(long, default_value_t = 2)]
+        epochs: usize,
+        /// Sequences per mini-batch (Table I: 5).
+        #[arg(long, default_value_t = 5)]
+        batch: usize,
+        /// Print JSON: {"results": [{"epoch", "seconds", "batches", "steps", "validation",
+        /// "checkpoints", "computed_frames", "true_frames", "frames_per_second"}], …}.
+        #[arg(long)]
+        json: bool,
+    },
     /// Frames per second of the off-screen renderer: the Panda, the table and a cube,
     /// task camera, readback included (the arm moves between frames; only rendering is
     /// timed).
@@ -150,6 +170,22 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             })?;
             emit(json, &r, || print_breakdown(&r))
         }
+        BenchCommand::Epoch {
+            data,
+            model,
+            epochs,
+            batch,
+            json,
+        } => {
+            let options = bench::EpochBenchOptions {
+                data,
+                variant: model,
+                epochs,
+                batch,
+            };
+            let r = bench::epoch(&options)?;
+            emit(json, &r, || print_epochs(&r))
+        }
         BenchCommand::Demos { num, json } => {
             let r = bench::demos(num)?;
             emit(json, &r, || {
@@ -180,6 +216,28 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
                 );
             })
         }
+    }
+}
+
+fn print_epochs(r: &bench::EpochBench) {
+    println!(
+        "epoch: {} model ({}), {} training sequences at {} px, batch {}",
+        r.task, r.variant, r.sequences, r.image_size, r.batch
+    );
+    for e in &r.results {
+        println!(
+            "  epoch {}: {:.2} s — batches {:.2}, steps {:.2}, validation {:.2}, checkpoints {:.2}; {} of {} computed frames real ({:.0} %), {:.1} frames/s",
+            e.epoch,
+            e.seconds,
+            e.batches,
+            e.steps,
+            e.validation,
+            e.checkpoints,
+            e.true_frames,
+            e.computed_frames,
+            100.0 * e.true_frames as f64 / e.computed_frames.max(1) as f64,
+            e.frames_per_second
+        );
     }
 }
 
