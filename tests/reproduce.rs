@@ -1,8 +1,8 @@
 //! `dpl reproduce` end to end at the smoke profile: the report and its files, the
 //! checkpoint chosen by closed-loop trials being the one evaluated, resuming a
 //! finished output directory without redoing any stage, refusing one begun with another
-//! profile, and trainings run side by side
-//! giving the same checkpoints as one after another.
+//! profile, trainings run side by side giving the same checkpoints as one after another,
+//! and the tasks of one invocation sharing the workers without changing each other's runs.
 
 #![allow(clippy::unwrap_used)]
 
@@ -17,12 +17,18 @@ const MODELS: [Variant; 2] = [Variant::Single, Variant::SensoryUnion];
 
 /// Runs the smoke pipeline into `out`; returns its progress lines.
 fn run(out: &Path, train_jobs: usize) -> Vec<String> {
+    run_tasks(out, train_jobs, &[], &MODELS)
+}
+
+/// Runs the smoke pipeline on `tasks` (none: the profile's) and `models` into `out`;
+/// returns its progress lines.
+fn run_tasks(out: &Path, train_jobs: usize, tasks: &[&str], models: &[Variant]) -> Vec<String> {
     let lines = Arc::new(Mutex::new(Vec::new()));
     let sink = Arc::clone(&lines);
     reproduce(&ReproduceOptions {
         profile: Profile::Smoke,
-        tasks: vec![],
-        models: MODELS.to_vec(),
+        tasks: tasks.iter().map(ToString::to_string).collect(),
+        models: models.to_vec(),
         seeds: 1,
         out: out.to_path_buf(),
         train_jobs,
@@ -291,4 +297,43 @@ fn bad_choices_and_other_protocols_are_refused() {
     let message = attempt(&old, &["door"], &MODELS, 1);
     assert!(message.contains("protocol 1 → 2"), "{message}");
     assert!(before == common::files(&old), "the refusal changed files");
+}
+
+/// Two tasks in one invocation share the workers: the report has a column for each, and a
+/// task's runs, selections and trials are the bytes it gets alone.
+#[test]
+fn tasks_sharing_the_workers_do_not_change_each_others_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (out, moved) = (tmp.path().join("out"), tmp.path().join("moved"));
+    let models = [Variant::Single];
+    run_tasks(&out, 2, &["picking", "door"], &models);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let header = report
+        .lines()
+        .find(|l| l.starts_with("| Model |"))
+        .unwrap_or_default();
+    for column in ["picking (ours)", "door (ours)"] {
+        assert!(
+            header.contains(column),
+            "no `{column}` in: {header}\n{report}"
+        );
+    }
+    let files = [
+        "runs/door/i/seed0/model.ckpt",
+        "runs/door/i/seed0/selection.json",
+        "eval/door_i_seed0.csv",
+    ];
+    let read = |root: &Path| -> Vec<Vec<u8>> {
+        files
+            .iter()
+            .map(|f| std::fs::read(root.join(f)).unwrap())
+            .collect()
+    };
+    let shared = read(&out);
+    // Alone, in the same directory (a checkpoint records its dataset's path).
+    std::fs::rename(&out, &moved).unwrap();
+    run_tasks(&out, 2, &["door"], &models);
+    for (file, (a, b)) in files.iter().zip(shared.iter().zip(read(&out))) {
+        assert!(*a == b, "{file} differs when door runs alone");
+    }
 }

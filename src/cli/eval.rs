@@ -63,25 +63,27 @@ pub struct EvalArgs {
 /// Run the whole pipeline (demos → train → eval) for tasks × models × seeds.
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
-    /// quick (a 2-core CPU machine, minutes), paper (Table I and the paper's trial counts)
-    /// or smoke (seconds, for tests of the pipeline).
+    /// quick (a 2-core CPU machine, minutes), standard (three seeds at 64 px, hours),
+    /// paper (Table I and the paper's training length) or smoke (seconds, for tests of the
+    /// pipeline).
     #[arg(long, value_enum, default_value_t = Profile::Quick)]
     profile: Profile,
-    /// Tasks, comma-separated (default: drawer for quick, all three for paper).
+    /// Tasks, comma-separated (default: picking, drawer and door; drawer for smoke).
     #[arg(long, value_delimiter = ',')]
     tasks: Vec<String>,
     /// Models, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "i,ii,iii")]
     models: Vec<dpl_model::Variant>,
-    /// Training seeds per task × model.
-    #[arg(long, default_value_t = 1)]
-    seeds: usize,
+    /// Training seeds per task × model (default: 3 for standard, else 1).
+    #[arg(long)]
+    seeds: Option<usize>,
     /// Output directory (reused: finished stages are skipped).
     #[arg(long)]
     out: PathBuf,
-    /// Workers per task, each with its own thread pool, each taking a training before an
-    /// evaluation (3: a 32-px training keeps ~1.6 of two cores busy, so the three models
-    /// train side by side, then are evaluated side by side).
+    /// Workers, each with its own thread pool, each taking a training before an
+    /// evaluation; the jobs of all tasks share them (3: a 32-px training keeps ~1.6 of two
+    /// cores busy, so three train side by side; evaluations begin when no training is left
+    /// to start).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..))]
     train_jobs: u16,
 }
@@ -205,7 +207,7 @@ pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<()> {
         profile: args.profile,
         tasks: args.tasks,
         models: args.models,
-        seeds: args.seeds,
+        seeds: args.seeds.unwrap_or(args.profile.default_seeds()),
         out: args.out,
         train_jobs: args.train_jobs.into(),
         log: Box::new(|line: &str| println!("{line}")),

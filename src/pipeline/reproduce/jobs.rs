@@ -1,7 +1,8 @@
-//! The jobs of a task in `dpl reproduce`: one training run per model × seed, then its
+//! The jobs of `dpl reproduce`: one training run per task × model × seed, then its
 //! checkpoint selection and evaluation, on workers that each have their own thread pool
-//! and take a training before an evaluation. Every stage is skipped when an earlier
-//! invocation finished it.
+//! and take a training before an evaluation. The jobs of every task share the workers, so
+//! no core waits for a task's last evaluation before the next task trains.
+//! Every stage is skipped when an earlier invocation finished it.
 
 use super::profile::ProfileSettings;
 use super::protocol::Family;
@@ -62,6 +63,8 @@ impl Reused {
 
 /// One training run of the pipeline and its evaluation.
 pub(super) struct TrainJob {
+    /// Index of its task's [`TaskContext`].
+    pub task: usize,
     pub variant: Variant,
     pub seed: usize,
     pub run: PathBuf,
@@ -134,12 +137,12 @@ fn finished(run: &std::path::Path, epochs: usize) -> bool {
 }
 
 /// Trains every unfinished run of `jobs` and evaluates every run, on `parallel` workers
-/// that take a training before an evaluation. Each run is deterministic whatever runs
-/// beside it. Returns the reports in job order; the first error after every started job
-/// has ended.
+/// that take a training before an evaluation (a job's task is `tasks[job.task]`). Each run
+/// is deterministic whatever runs beside it. Returns the reports in job order; the first
+/// error after every started job has ended.
 pub(super) fn run_jobs(
     jobs: &[TrainJob],
-    ctx: &TaskContext<'_>,
+    tasks: &[TaskContext<'_>],
     parallel: usize,
 ) -> Result<Vec<Evaluated>, Error> {
     let mut queue = Queue {
@@ -149,6 +152,7 @@ pub(super) fn run_jobs(
         reports: (0..jobs.len()).map(|_| None).collect(),
     };
     for (i, job) in jobs.iter().enumerate() {
+        let ctx = &tasks[job.task];
         if finished(&job.run, ctx.settings.epochs) {
             (ctx.log)(&format!("{} train: done", job.tag));
             Reused::count(&ctx.reused.trainings);
@@ -170,7 +174,7 @@ pub(super) fn run_jobs(
     std::thread::scope(|scope| {
         for pool in &pools {
             let shared = &shared;
-            scope.spawn(move || work(jobs, ctx, shared, pool));
+            scope.spawn(move || work(jobs, tasks, shared, pool));
         }
     });
     let reports = shared
@@ -186,9 +190,10 @@ pub(super) fn run_jobs(
 
 /// A worker: takes jobs until none is left. A job that fails or panics reports its error
 /// and the worker goes on, so the others never wait for a training that will not end.
-fn work(jobs: &[TrainJob], ctx: &TaskContext<'_>, shared: &Shared, pool: &rayon::ThreadPool) {
+fn work(jobs: &[TrainJob], tasks: &[TaskContext<'_>], shared: &Shared, pool: &rayon::ThreadPool) {
     while let Some((i, train)) = shared.next() {
         let job = &jobs[i];
+        let ctx = &tasks[job.task];
         if train {
             let result = on_pool(job, pool, || train_one(job, ctx));
             let mut q = shared.lock();

@@ -164,10 +164,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         create_dir(&out.join(dir))?;
     }
     let started = std::time::Instant::now();
-    let mut cells = Vec::new();
-    for task_name in &tasks {
-        cells.extend(reproduce_task(options, &settings, task_name, &reused)?);
-    }
+    let cells = reproduce_tasks(options, &settings, &tasks, &reused)?;
     let wall = format!(
         "Wall time {:.0} s{}.",
         started.elapsed().as_secs_f64(),
@@ -204,71 +201,88 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     ))
 }
 
-/// The demonstrations of `task_name` (generated unless an earlier invocation wrote them),
-/// then every model × seed trained, selected and evaluated: the task's table cells.
-fn reproduce_task(
+/// The demonstrations of `task_name`, generated unless an earlier invocation wrote them;
+/// returns their directory.
+fn task_dataset(
     options: &ReproduceOptions,
     settings: &ProfileSettings,
-    task_name: &str,
+    task: &dyn dpl_tasks::Task,
     reused: &Reused,
-) -> Result<Vec<Cell>, Error> {
-    let (out, log) = (&options.out, &options.log);
-    let task = dpl_tasks::task(task_name)?;
-    let data = out.join("data").join(task.name());
+) -> Result<PathBuf, Error> {
+    let (name, log) = (task.name(), &options.log);
+    let data = options.out.join("data").join(name);
     if data.join("manifest.json").exists() {
-        log(&format!("[{task_name}] demos: done ({})", data.display()));
+        log(&format!("[{name}] demos: done ({})", data.display()));
         Reused::count(&reused.datasets);
-    } else {
-        log(&format!(
-            "[{task_name}] demos: generating {}",
-            settings.demos
-        ));
-        let mut renderer = Renderer::new(RendererConfig::default())?;
-        let (n, size) = (settings.demos, settings.image_size);
-        generate_dataset(
-            task.as_ref(),
-            n,
-            0,
-            size,
-            &mut renderer,
-            &data,
-            false,
-            |_| {},
-        )?;
+        return Ok(data);
     }
-    let jobs: Vec<TrainJob> = options
+    log(&format!("[{name}] demos: generating {}", settings.demos));
+    let mut renderer = Renderer::new(RendererConfig::default())?;
+    let (n, size) = (settings.demos, settings.image_size);
+    generate_dataset(task, n, 0, size, &mut renderer, &data, false, |_| {})?;
+    Ok(data)
+}
+
+/// The training runs of task number `index`: every model × seed, in model order, then seed
+/// order.
+fn task_jobs(options: &ReproduceOptions, index: usize, task: &str) -> Vec<TrainJob> {
+    options
         .models
         .iter()
         .flat_map(|&variant| (0..options.seeds).map(move |seed| (variant, seed)))
         .map(|(variant, seed)| TrainJob {
-            run: out
+            task: index,
+            run: options
+                .out
                 .join("runs")
-                .join(task.name())
+                .join(task)
                 .join(variant.name())
                 .join(format!("seed{seed}")),
-            tag: format!("[{task_name} ({}) seed {seed}]", variant.name()),
+            tag: format!("[{task} ({}) seed {seed}]", variant.name()),
             variant,
             seed,
         })
-        .collect();
-    let ctx = TaskContext {
-        task: task.name(),
-        data,
-        figures: out.join("figures"),
-        eval_dir: out.join("eval"),
-        settings: *settings,
-        log: log.as_ref(),
-        reused,
-        references: Default::default(),
-    };
-    let mut reports = run_jobs(&jobs, &ctx, options.train_jobs)?.into_iter();
-    // Jobs are in model order, then seed order.
-    Ok(options
-        .models
+        .collect()
+}
+
+/// Every task's demonstrations, then every task × model × seed trained, selected and
+/// evaluated on one pool of workers: the table cells, task by task in `tasks` order.
+fn reproduce_tasks(
+    options: &ReproduceOptions,
+    settings: &ProfileSettings,
+    tasks: &[String],
+    reused: &Reused,
+) -> Result<Vec<Cell>, Error> {
+    let mut contexts = Vec::new();
+    let mut jobs = Vec::new();
+    for (index, task_name) in tasks.iter().enumerate() {
+        let task = dpl_tasks::task(task_name)?;
+        let data = task_dataset(options, settings, task.as_ref(), reused)?;
+        jobs.extend(task_jobs(options, index, task.name()));
+        contexts.push(TaskContext {
+            task: task.name(),
+            data,
+            figures: options.out.join("figures"),
+            eval_dir: options.out.join("eval"),
+            settings: *settings,
+            log: options.log.as_ref(),
+            reused,
+            references: Default::default(),
+        });
+    }
+    let mut reports = run_jobs(&jobs, &contexts, options.train_jobs)?.into_iter();
+    // Jobs are in task order, then model order, then seed order.
+    Ok(contexts
         .iter()
-        .map(|&variant| {
+        .flat_map(|ctx| {
+            options
+                .models
+                .iter()
+                .map(move |&variant| (ctx.task, variant))
+        })
+        .map(|(task, variant)| {
             let runs: Vec<Evaluated> = reports.by_ref().take(options.seeds).collect();
-            cell_of(task.name(), variant, settings.epochs, runs)
+            cell_of(task, variant, settings.epochs, runs)
         })
         .collect())
 }

@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Profile {
     /// For a 2-core CPU machine: 32×32 images, 50 epochs, the checkpoint of epochs 35, 40,
-    /// 45 or 50 chosen by 8 closed-loop trials, 36 trials (about 15 minutes for one task
-    /// and three models). Two settings differ from Table I / eipl because they matter in
+    /// 45 or 50 chosen by 8 closed-loop trials, 36 trials per task × model (about 8 minutes
+    /// per task and three models on a 2-core Xeon; docs/performance.md). Two settings differ from Table I / eipl because they matter in
     /// so short a training (measured for (iii), drawer, 36 trials, training seeds 0 and 1):
     /// a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs: 16 and 10
     /// successes against 11 and 0), and the learning rate decayed on a cosine instead of
@@ -21,6 +21,10 @@ pub enum Profile {
     /// epochs 35–55 succeeded in 8–19 and 0–15 of 36 trials; 12 selection trials picked
     /// the best at both seeds).
     Quick,
+    /// Three training seeds at Table I's 64×64 px, otherwise quick's training, selection
+    /// and trials: the profile whose results docs/evaluation.md is to report (hours on a
+    /// 2-core CPU machine; its jobs resume).
+    Standard,
     /// Table I (64×64), 36 trials per task × model, long training (1000 epochs, the
     /// checkpoint of epochs 500, 600, …, 1000 chosen by 12 trials): a long CPU run or a GPU.
     Paper,
@@ -77,6 +81,10 @@ impl Profile {
                 select_trials: 8,
                 protocol: PROTOCOL_VERSION,
             },
+            Self::Standard => ProfileSettings {
+                image_size: 64,
+                ..Self::Quick.settings()
+            },
             Self::Paper => ProfileSettings {
                 demos: 24,
                 image_size: 64,
@@ -108,11 +116,22 @@ impl Profile {
         }
     }
 
-    /// The default tasks.
+    /// The default tasks: all three (Tables II–IV have a column each), except for smoke,
+    /// whose tests name theirs.
     pub fn default_tasks(self) -> Vec<String> {
         match self {
-            Self::Quick | Self::Smoke => vec!["drawer".into()],
-            Self::Paper => vec!["picking".into(), "drawer".into(), "door".into()],
+            Self::Smoke => vec!["drawer".into()],
+            Self::Quick | Self::Standard | Self::Paper => {
+                vec!["picking".into(), "drawer".into(), "door".into()]
+            }
+        }
+    }
+
+    /// Training seeds per task × model when `--seeds` is not given.
+    pub fn default_seeds(self) -> usize {
+        match self {
+            Self::Standard => 3,
+            Self::Quick | Self::Paper | Self::Smoke => 1,
         }
     }
 }
