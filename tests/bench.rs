@@ -31,6 +31,45 @@ fn bench_physics() {
     positive(&v, "steps_per_second");
     assert_eq!(v["dt"], 0.002);
     assert_eq!(v["steps"], 20);
+    assert!(v["breakdown"].is_null(), "no breakdown unless asked: {v}");
+}
+
+#[test]
+fn bench_physics_breakdown() {
+    let v = bench(&["physics", "--steps", "20", "--breakdown"]);
+    let b = &v["breakdown"];
+    let parts = b["parts"].as_array().unwrap();
+    let time = |name: &str| -> f64 {
+        let p = parts
+            .iter()
+            .find(|p| p["part"].as_str().unwrap().trim() == name);
+        p.unwrap_or_else(|| panic!("no part `{name}` in {b}"))["microseconds"]
+            .as_f64()
+            .unwrap()
+    };
+    // Rapier's timers run (the `profiler` feature is on), and each row holds its sub-rows.
+    for name in ["whole step", "Rapier step", "collision detection", "solver"] {
+        assert!(time(name) > 0.0, "{name}: {b}");
+    }
+    let within = |whole: f64, parts: f64| parts <= whole * 1.02 + 1.0;
+    assert!(within(
+        time("whole step"),
+        time("servo (before the Rapier step)")
+            + time("Rapier step")
+            + time("sensing (after the Rapier step)")
+    ));
+    assert!(within(
+        time("collision detection"),
+        time("broad phase") + time("narrow phase")
+    ));
+    assert!(within(
+        time("Rapier step"),
+        time("collision detection") + time("island construction") + time("solver")
+    ));
+    // The cube rests on the table: at least that pair is in contact at every step.
+    let pairs = &b["pairs"];
+    assert!(pairs["other_other"].as_f64() >= Some(1.0), "{pairs}");
+    assert!(pairs["touching"].as_f64() >= Some(1.0), "{pairs}");
 }
 
 #[test]

@@ -5,9 +5,11 @@
 //! they only run each benchmark once at a tiny size.
 
 mod epoch;
+mod physics;
 mod train;
 
 pub use epoch::{EpochBench, EpochBenchOptions, EpochResult, epoch};
+pub use physics::{PairCounts, PhysicsBench, PhysicsBreakdown, PhysicsPart, physics};
 pub use train::{
     Backend, Breakdown, BreakdownRow, TrainBench, TrainBenchOptions, TrainResult, train,
 };
@@ -22,51 +24,6 @@ use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_sim::scene::BoxBuilder;
 use serde::Serialize;
 use std::time::Instant;
-
-/// `dpl bench physics`.
-#[derive(Debug, Clone, Serialize)]
-pub struct PhysicsBench {
-    /// Physics steps per wall second, one thread.
-    pub steps_per_second: f64,
-    /// The step (s).
-    pub dt: f64,
-    /// Steps timed.
-    pub steps: usize,
-}
-
-/// Physics steps per second of the Panda tracking a slow joint-space sinusoid above a 5 cm
-/// cube on the table (grasp-capable Rapier settings), one thread, after 200 warm-up steps.
-pub fn physics(dt: f64, steps: usize) -> Result<PhysicsBench, Error> {
-    if steps == 0 {
-        return Err(Error::Run("--steps must be > 0".into()));
-    }
-    let (mut world, mut robot) = panda::benchmark_scene(dt)?;
-    let command = |t: f64| -> [f64; 7] {
-        let mut q = panda::READY;
-        q[0] += 0.3 * (t * 1.5).sin();
-        q[1] += 0.15 * (t * 2.0).sin();
-        q[3] += 0.15 * (t * 2.0).cos() - 0.15;
-        q
-    };
-    let mut step = |world: &mut dpl_sim::World| -> Result<(), Error> {
-        robot.command_joints(&command(world.time()))?;
-        world.step_with(&mut robot);
-        Ok(())
-    };
-    // Warm-up: contacts and caches reach their steady state.
-    for _ in 0..200 {
-        step(&mut world)?;
-    }
-    let start = Instant::now();
-    for _ in 0..steps {
-        step(&mut world)?;
-    }
-    Ok(PhysicsBench {
-        steps_per_second: steps as f64 / start.elapsed().as_secs_f64(),
-        dt,
-        steps,
-    })
-}
 
 /// `dpl bench render`.
 #[derive(Debug, Clone, Serialize)]

@@ -29,7 +29,12 @@ pub enum BenchCommand {
         /// Number of physics steps to time.
         #[arg(long, default_value_t = 5000)]
         steps: usize,
-        /// Print JSON: {"steps_per_second", "dt"}.
+        /// Also time each part of a step (servo, Rapier's broad phase, narrow phase,
+        /// islands, solver, sensing) and count the narrow phase's collider pairs by kind.
+        #[arg(long)]
+        breakdown: bool,
+        /// Print JSON: {"steps_per_second", "dt", "steps", "breakdown": {"parts": [{"part",
+        /// "microseconds", "share"}], "pairs"}}.
         #[arg(long)]
         json: bool,
     },
@@ -206,17 +211,42 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
                 );
             })
         }
-        BenchCommand::Physics { dt, steps, json } => {
-            let r = bench::physics(dt, steps)?;
+        BenchCommand::Physics {
+            dt,
+            steps,
+            breakdown,
+            json,
+        } => {
+            let r = bench::physics(dt, steps, breakdown)?;
             emit(json, &r, || {
                 println!(
                     "physics: {:.0} steps/s ({:.1}x real time at dt = {dt} s, {steps} steps, 1 thread)",
                     r.steps_per_second,
                     r.steps_per_second * dt
                 );
+                if let Some(b) = &r.breakdown {
+                    print_physics_breakdown(b);
+                }
             })
         }
     }
+}
+
+fn print_physics_breakdown(b: &bench::PhysicsBreakdown) {
+    println!("where a step goes (Rapier's counters on):");
+    for p in &b.parts {
+        println!(
+            "  {:<62} {:>8.1} µs {:>5.1} %",
+            p.part,
+            p.microseconds,
+            100.0 * p.share
+        );
+    }
+    let c = &b.pairs;
+    println!(
+        "collider pairs in the narrow phase per step: robot–robot {:.1}, robot–other {:.1}, other–other {:.1}; with contact points {:.1}; solver constraints {:.1}",
+        c.robot_robot, c.robot_other, c.other_other, c.touching, c.constraints
+    );
 }
 
 fn print_epochs(r: &bench::EpochBench) {

@@ -1,0 +1,239 @@
+//! `dpl bench physics`: physics steps per second of the Panda over a cube on the table, and
+//! with `--breakdown` where a step goes — the servo before it and the sensing after it, and
+//! inside Rapier's step the broad phase, narrow phase, island construction, solver (the
+//! multibody's dynamics are assembled and integrated there) and CCD, from Rapier's own
+//! counters — with the collider pairs the narrow phase holds, by kind.
+
+use crate::Error;
+use dpl_robots::panda::{self, Panda};
+use dpl_sim::rapier3d::prelude::{Collider, ColliderHandle, RigidBodyHandle};
+use dpl_sim::{Controller, World};
+use serde::Serialize;
+use std::collections::HashSet;
+use std::time::{Duration, Instant};
+
+/// `dpl bench physics`.
+#[derive(Debug, Clone, Serialize)]
+pub struct PhysicsBench {
+    /// Physics steps per wall second, one thread.
+    pub steps_per_second: f64,
+    /// The step (s).
+    pub dt: f64,
+    /// Steps timed.
+    pub steps: usize,
+    /// Where a step goes (`--breakdown`), measured in a second run of the same steps with
+    /// Rapier's counters on.
+    pub breakdown: Option<PhysicsBreakdown>,
+}
+
+/// One part of a step: its mean time.
+#[derive(Debug, Clone, Serialize)]
+pub struct PhysicsPart {
+    /// What it is; an indented name is part of the row above it.
+    pub part: String,
+    /// Mean per step (µs).
+    pub microseconds: f64,
+    /// Share of the whole step.
+    pub share: f64,
+}
+
+/// Collider pairs the narrow phase holds (their bounding boxes overlap), mean per step,
+/// and those of them with contact points.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct PairCounts {
+    /// Two links of the robot (joined neighbours included).
+    pub robot_robot: f64,
+    /// A link and anything else (table, cube).
+    pub robot_other: f64,
+    /// Two colliders that are not the robot's.
+    pub other_other: f64,
+    /// Of all of them, pairs with at least one contact point.
+    pub touching: f64,
+    /// Constraints the solver built (contact groups and joints).
+    pub constraints: f64,
+}
+
+/// `dpl bench physics --breakdown`.
+#[derive(Debug, Clone, Serialize)]
+pub struct PhysicsBreakdown {
+    /// The whole step and its parts.
+    pub parts: Vec<PhysicsPart>,
+    /// The narrow phase's pairs.
+    pub pairs: PairCounts,
+}
+
+/// The benchmark's scene and the joint-space sinusoid its Panda tracks.
+struct Scene {
+    world: World,
+    robot: Panda,
+    robot_bodies: HashSet<RigidBodyHandle>,
+}
+
+impl Scene {
+    fn new(dt: f64) -> Result<Self, Error> {
+        let (world, robot) = panda::benchmark_scene(dt)?;
+        let robot_bodies = robot.robot().links.iter().filter_map(|l| l.body).collect();
+        Ok(Self {
+            world,
+            robot,
+            robot_bodies,
+        })
+    }
+
+    /// Commands the sinusoid's next point; the servo acts in the step.
+    fn command(&mut self) -> Result<(), Error> {
+        let t = self.world.time();
+        let mut q = panda::READY;
+        q[0] += 0.3 * (t * 1.5).sin();
+        q[1] += 0.15 * (t * 2.0).sin();
+        q[3] += 0.15 * (t * 2.0).cos() - 0.15;
+        self.robot.command_joints(&q)?;
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<(), Error> {
+        self.command()?;
+        self.world.step_with(&mut self.robot);
+        Ok(())
+    }
+
+    /// Whether a collider belongs to the robot.
+    fn on_robot(&self, collider: ColliderHandle) -> bool {
+        self.world
+            .physics()
+            .colliders
+            .get(collider)
+            .and_then(Collider::parent)
+            .is_some_and(|b| self.robot_bodies.contains(&b))
+    }
+}
+
+/// Physics steps per second of the Panda tracking a slow joint-space sinusoid above a 5 cm
+/// cube on the table (grasp-capable Rapier settings), one thread, after 200 warm-up steps;
+/// with `breakdown`, the same steps again with Rapier's counters on.
+pub fn physics(dt: f64, steps: usize, breakdown: bool) -> Result<PhysicsBench, Error> {
+    if steps == 0 {
+        return Err(Error::Run("--steps must be > 0".into()));
+    }
+    let mut scene = Scene::new(dt)?;
+    // Warm-up: contacts and caches reach their steady state.
+    for _ in 0..200 {
+        scene.step()?;
+    }
+    let start = Instant::now();
+    for _ in 0..steps {
+        scene.step()?;
+    }
+    let steps_per_second = steps as f64 / start.elapsed().as_secs_f64();
+    Ok(PhysicsBench {
+        steps_per_second,
+        dt,
+        steps,
+        breakdown: breakdown.then(|| break_down(dt, steps)).transpose()?,
+    })
+}
+
+/// Sums of the parts' times over the timed steps, in the order of [`PART_NAMES`].
+type Sums = [Duration; PART_NAMES.len()];
+
+const PART_NAMES: [&str; 12] = [
+    "whole step",
+    "servo (before the Rapier step)",
+    "Rapier step",
+    "  user changes",
+    "  collision detection",
+    "    broad phase",
+    "    narrow phase",
+    "  island construction",
+    "  solver",
+    "    velocity assembly (multibody dynamics included)",
+    "    velocity resolution (iterations, integration, writeback)",
+    "sensing (after the Rapier step)",
+];
+
+/// The breakdown: `steps` steps of a fresh scene (same warm-up) with Rapier's counters on.
+fn break_down(dt: f64, steps: usize) -> Result<PhysicsBreakdown, Error> {
+    let mut scene = Scene::new(dt)?;
+    scene.world.physics_mut().physics_pipeline.counters.enable();
+    for _ in 0..200 {
+        scene.step()?;
+    }
+    let mut sums: Sums = Default::default();
+    let mut pairs = PairCounts::default();
+    for _ in 0..steps {
+        timed_step(&mut scene, &mut sums)?;
+        count_pairs(&scene, &mut pairs);
+    }
+    let n = steps as f64;
+    let whole = sums[0].as_secs_f64().max(f64::MIN_POSITIVE);
+    let parts = PART_NAMES
+        .iter()
+        .zip(sums)
+        .map(|(name, d)| PhysicsPart {
+            part: (*name).to_string(),
+            microseconds: 1e6 * d.as_secs_f64() / n,
+            share: d.as_secs_f64() / whole,
+        })
+        .collect();
+    for v in [
+        &mut pairs.robot_robot,
+        &mut pairs.robot_other,
+        &mut pairs.other_other,
+        &mut pairs.touching,
+        &mut pairs.constraints,
+    ] {
+        *v /= n;
+    }
+    Ok(PhysicsBreakdown { parts, pairs })
+}
+
+/// One step as [`World::step_with`] makes it, each part timed.
+fn timed_step(scene: &mut Scene, sums: &mut Sums) -> Result<(), Error> {
+    let started = Instant::now();
+    scene.command()?;
+    let dt = scene.world.dt();
+    scene.robot.pre_step(scene.world.physics_mut(), dt);
+    let servo = Instant::now();
+    let tick = scene.world.step();
+    let stepped = Instant::now();
+    scene.robot.post_step(scene.world.physics(), dt, tick);
+    let ended = Instant::now();
+    let c = &scene.world.physics().physics_pipeline.counters;
+    let ms = Duration::from_secs_f64;
+    let rapier = [
+        c.stages.user_changes.time_ms(),
+        c.stages.collision_detection_time.time_ms(),
+        c.cd.broad_phase_time.time_ms() + c.cd.final_broad_phase_time.time_ms(),
+        c.cd.narrow_phase_time.time_ms(),
+        c.stages.island_construction_time.time_ms(),
+        c.stages.solver_time.time_ms(),
+        c.solver.velocity_assembly_time.time_ms(),
+        c.solver.velocity_resolution_time.time_ms(),
+    ];
+    let parts = [ended - started, servo - started, stepped - servo];
+    for (sum, d) in sums.iter_mut().zip(parts) {
+        *sum += d;
+    }
+    for (sum, m) in sums[3..11].iter_mut().zip(rapier) {
+        *sum += ms(m / 1e3);
+    }
+    sums[11] += ended - stepped;
+    Ok(())
+}
+
+/// Adds the narrow phase's pairs after a step, by kind.
+fn count_pairs(scene: &Scene, pairs: &mut PairCounts) {
+    for pair in scene.world.physics().narrow_phase.contact_pairs() {
+        let robot = [pair.collider1, pair.collider2].map(|c| scene.on_robot(c));
+        match robot {
+            [true, true] => pairs.robot_robot += 1.0,
+            [false, false] => pairs.other_other += 1.0,
+            _ => pairs.robot_other += 1.0,
+        }
+        if pair.has_any_active_contact() {
+            pairs.touching += 1.0;
+        }
+    }
+    let counters = &scene.world.physics().physics_pipeline.counters;
+    pairs.constraints += counters.solver.nconstraints as f64;
+}
