@@ -201,7 +201,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     ))
 }
 
-/// The demonstrations of `task_name`, generated unless an earlier invocation wrote them;
+/// The demonstrations of `task`, generated unless an earlier invocation wrote them;
 /// returns their directory.
 fn task_dataset(
     options: &ReproduceOptions,
