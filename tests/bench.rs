@@ -8,6 +8,7 @@
 mod common;
 use common::ok;
 use serde_json::Value;
+use std::process::Command;
 
 fn bench(args: &[&str]) -> Value {
     let mut argv = vec!["bench"];
@@ -32,6 +33,26 @@ fn bench_physics() {
     assert_eq!(v["dt"], 0.002);
     assert_eq!(v["steps"], 20);
     assert!(v["breakdown"].is_null(), "no breakdown unless asked: {v}");
+    assert_eq!(v["solver_iterations"], 4);
+    // Another iteration count is taken; one out of range is refused.
+    let one = bench(&["physics", "--steps", "20", "--solver-iterations", "1"]);
+    assert_eq!(one["solver_iterations"], 1);
+    let out = Command::new(env!("CARGO_BIN_EXE_dpl"))
+        .args([
+            "bench",
+            "physics",
+            "--steps",
+            "5",
+            "--solver-iterations",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("solver_iterations"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -60,7 +60,18 @@ pub const DOF: usize = 8;
 /// dpl-robots`): a world with physics step `dt`, the table, a 5 cm, 0.1 kg cube at
 /// (0.45, 0, 0.025) m and the Panda at the ready pose, gripper open.
 pub fn benchmark_scene(dt: f64) -> Result<(World, Panda), PandaError> {
-    let mut world = dpl_sim::WorldBuilder::new().dt(dt).build()?;
+    benchmark_scene_with(dt, dpl_sim::PhysicsSettings::default())
+}
+
+/// [`benchmark_scene`] with other Rapier settings (to measure what a setting costs).
+pub fn benchmark_scene_with(
+    dt: f64,
+    physics: dpl_sim::PhysicsSettings,
+) -> Result<(World, Panda), PandaError> {
+    let mut world = dpl_sim::WorldBuilder::new()
+        .dt(dt)
+        .physics(physics)
+        .build()?;
     dpl_sim::scene::TableBuilder::new().build(&mut world);
     dpl_sim::scene::BoxBuilder::cube(0.05, 0.1)
         .position([0.45, 0.0, 0.025])

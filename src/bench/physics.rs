@@ -21,6 +21,8 @@ pub struct PhysicsBench {
     pub dt: f64,
     /// Steps timed.
     pub steps: usize,
+    /// Rapier solver iterations per step (the testbed's setting: 4).
+    pub solver_iterations: usize,
     /// Where a step goes (`--breakdown`), measured in a second run of the same steps with
     /// Rapier's counters on.
     pub breakdown: Option<PhysicsBreakdown>,
@@ -70,8 +72,12 @@ struct Scene {
 }
 
 impl Scene {
-    fn new(dt: f64) -> Result<Self, Error> {
-        let (world, robot) = panda::benchmark_scene(dt)?;
+    fn new(dt: f64, solver_iterations: usize) -> Result<Self, Error> {
+        let physics = dpl_sim::PhysicsSettings {
+            solver_iterations,
+            ..Default::default()
+        };
+        let (world, robot) = panda::benchmark_scene_with(dt, physics)?;
         let robot_bodies = robot.robot().links.iter().filter_map(|l| l.body).collect();
         Ok(Self {
             world,
@@ -110,12 +116,18 @@ impl Scene {
 
 /// Physics steps per second of the Panda tracking a slow joint-space sinusoid above a 5 cm
 /// cube on the table (grasp-capable Rapier settings), one thread, after 200 warm-up steps;
-/// with `breakdown`, the same steps again with Rapier's counters on.
-pub fn physics(dt: f64, steps: usize, breakdown: bool) -> Result<PhysicsBench, Error> {
+/// with `breakdown`, the same steps again with Rapier's counters on. `solver_iterations`
+/// other than 4 measures what the setting costs; the tasks' grasps are only validated at 4.
+pub fn physics(
+    dt: f64,
+    steps: usize,
+    solver_iterations: usize,
+    breakdown: bool,
+) -> Result<PhysicsBench, Error> {
     if steps == 0 {
         return Err(Error::Run("--steps must be > 0".into()));
     }
-    let mut scene = Scene::new(dt)?;
+    let mut scene = Scene::new(dt, solver_iterations)?;
     // Warm-up: contacts and caches reach their steady state.
     for _ in 0..200 {
         scene.step()?;
@@ -129,7 +141,10 @@ pub fn physics(dt: f64, steps: usize, breakdown: bool) -> Result<PhysicsBench, E
         steps_per_second,
         dt,
         steps,
-        breakdown: breakdown.then(|| break_down(dt, steps)).transpose()?,
+        solver_iterations,
+        breakdown: breakdown
+            .then(|| break_down(dt, steps, solver_iterations))
+            .transpose()?,
     })
 }
 
@@ -152,8 +167,8 @@ const PART_NAMES: [&str; 12] = [
 ];
 
 /// The breakdown: `steps` steps of a fresh scene (same warm-up) with Rapier's counters on.
-fn break_down(dt: f64, steps: usize) -> Result<PhysicsBreakdown, Error> {
-    let mut scene = Scene::new(dt)?;
+fn break_down(dt: f64, steps: usize, iterations: usize) -> Result<PhysicsBreakdown, Error> {
+    let mut scene = Scene::new(dt, iterations)?;
     scene.world.physics_mut().physics_pipeline.counters.enable();
     for _ in 0..200 {
         scene.step()?;

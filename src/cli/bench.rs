@@ -29,6 +29,10 @@ pub enum BenchCommand {
         /// Number of physics steps to time.
         #[arg(long, default_value_t = 5000)]
         steps: usize,
+        /// Rapier solver iterations per step (the testbed's grasps are validated at 4;
+        /// other values measure what the setting costs).
+        #[arg(long, default_value_t = 4)]
+        solver_iterations: usize,
         /// Also time each part of a step (servo, Rapier's broad phase, narrow phase,
         /// islands, solver, sensing) and count the narrow phase's collider pairs by kind.
         #[arg(long)]
@@ -214,13 +218,14 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Physics {
             dt,
             steps,
+            solver_iterations,
             breakdown,
             json,
         } => {
-            let r = bench::physics(dt, steps, breakdown)?;
+            let r = bench::physics(dt, steps, solver_iterations, breakdown)?;
             emit(json, &r, || {
                 println!(
-                    "physics: {:.0} steps/s ({:.1}x real time at dt = {dt} s, {steps} steps, 1 thread)",
+                    "physics: {:.0} steps/s ({:.1}x real time at dt = {dt} s, {steps} steps, {solver_iterations} solver iterations, 1 thread)",
                     r.steps_per_second,
                     r.steps_per_second * dt
                 );
