@@ -3,13 +3,12 @@
 //! epoch's time goes (the model step alone is `dpl bench train`).
 
 use crate::Error;
-use crate::pipeline::training::load_split;
+use crate::pipeline::training::{TrainingData, load_training_data};
+use crate::run::{LAST_FILE, MODEL_FILE};
 use dpl_model::burn::prelude::Device;
-use dpl_model::{Checkpoint, DplConfig, TaskMetadata, TrainConfig, Trainer, Variant};
-use dpl_tasks::dataset::read_manifest;
-use dpl_tasks::placement::Split;
+use dpl_model::{Checkpoint, DplConfig, TrainConfig, Trainer, Variant};
 use serde::Serialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// What `dpl bench epoch` runs.
@@ -73,34 +72,45 @@ pub fn epoch(options: &EpochBenchOptions) -> Result<EpochBench, Error> {
     if options.epochs == 0 || options.batch == 0 {
         return Err(Error::Run("--epochs and --batch must be > 0".into()));
     }
-    let manifest = read_manifest(&options.data)?;
-    let train = load_split(&options.data, Split::Train)?;
-    let validation = if manifest.splits.iter().any(|s| s == "validation") {
-        Some(load_split(&options.data, Split::Validation)?)
-    } else {
-        None
-    };
-    let model = DplConfig::new(options.variant, manifest.attention_points)
-        .with_image_size(train.image_size());
+    let data = load_training_data(&options.data)?;
+    let model = DplConfig::new(options.variant, data.manifest.attention_points)
+        .with_image_size(data.train.image_size());
     let mut config = TrainConfig::new();
     config.batch_size = options.batch;
     config.epochs = options.epochs;
     let device = Device::default().autodiff();
-    let mut trainer = Trainer::new(model, config, train.bounds()?, &device)?;
-    let task = TaskMetadata {
-        name: manifest.task.clone(),
-        control_hz: manifest.model_hz,
-        dataset: options.data.display().to_string(),
-    };
+    let mut trainer = Trainer::new(model, config, data.train.bounds()?, &device)?;
     let scratch = std::env::temp_dir().join(format!("dpl-bench-epoch-{}", std::process::id()));
     crate::run::files::create_dir(&scratch)?;
+    let results = time_epochs(&mut trainer, &data, options.epochs, &scratch);
+    let _ = std::fs::remove_dir_all(&scratch);
+    Ok(EpochBench {
+        data: options.data.display().to_string(),
+        task: data.manifest.task,
+        variant: options.variant.name().into(),
+        image_size: data.train.image_size(),
+        batch: options.batch,
+        sequences: data.train.len(),
+        results: results?,
+    })
+}
+
+/// `epochs` timed epochs of `trainer`, each followed by the checkpoint writes of
+/// `dpl train` into `scratch`.
+fn time_epochs(
+    trainer: &mut Trainer,
+    data: &TrainingData,
+    epochs: usize,
+    scratch: &Path,
+) -> Result<Vec<EpochResult>, Error> {
+    let (train, validation, task) = (&data.train, data.validation.as_ref(), &data.task);
     let mut results = Vec::new();
-    for _ in 0..options.epochs {
+    for _ in 0..epochs {
         let started = Instant::now();
-        let (log, times) = trainer.run_epoch_timed(&train, validation.as_ref())?;
+        let (log, times) = trainer.run_epoch_timed(train, validation)?;
         let written = Instant::now();
-        Checkpoint::from_trainer(&trainer, &task, false)?.save(&scratch.join("model.ckpt"))?;
-        Checkpoint::from_trainer(&trainer, &task, true)?.save(&scratch.join("last.ckpt"))?;
+        Checkpoint::from_trainer(trainer, task, false)?.save(&scratch.join(MODEL_FILE))?;
+        Checkpoint::from_trainer(trainer, task, true)?.save(&scratch.join(LAST_FILE))?;
         let seconds = started.elapsed().as_secs_f64();
         results.push(EpochResult {
             epoch: log.epoch,
@@ -114,14 +124,5 @@ pub fn epoch(options: &EpochBenchOptions) -> Result<EpochBench, Error> {
             frames_per_second: times.true_frames as f64 / seconds,
         });
     }
-    let _ = std::fs::remove_dir_all(&scratch);
-    Ok(EpochBench {
-        data: options.data.display().to_string(),
-        task: manifest.task,
-        variant: options.variant.name().into(),
-        image_size: train.image_size(),
-        batch: options.batch,
-        sequences: train.len(),
-        results,
-    })
+    Ok(results)
 }

@@ -72,6 +72,19 @@ struct Scene {
 }
 
 impl Scene {
+    /// The scene after 200 warm-up steps: contacts and caches at their steady state.
+    fn warmed_up(dt: f64, solver_iterations: usize, counters: bool) -> Result<Self, Error> {
+        let mut scene = Self::new(dt, solver_iterations)?;
+        if counters {
+            let pipeline = &mut scene.world.physics_mut().physics_pipeline;
+            pipeline.counters.enable();
+        }
+        for _ in 0..200 {
+            scene.step()?;
+        }
+        Ok(scene)
+    }
+
     fn new(dt: f64, solver_iterations: usize) -> Result<Self, Error> {
         let physics = dpl_sim::PhysicsSettings {
             solver_iterations,
@@ -127,11 +140,7 @@ pub fn physics(
     if steps == 0 {
         return Err(Error::Run("--steps must be > 0".into()));
     }
-    let mut scene = Scene::new(dt, solver_iterations)?;
-    // Warm-up: contacts and caches reach their steady state.
-    for _ in 0..200 {
-        scene.step()?;
-    }
+    let mut scene = Scene::warmed_up(dt, solver_iterations, false)?;
     let start = Instant::now();
     for _ in 0..steps {
         scene.step()?;
@@ -168,11 +177,7 @@ const PART_NAMES: [&str; 12] = [
 
 /// The breakdown: `steps` steps of a fresh scene (same warm-up) with Rapier's counters on.
 fn break_down(dt: f64, steps: usize, iterations: usize) -> Result<PhysicsBreakdown, Error> {
-    let mut scene = Scene::new(dt, iterations)?;
-    scene.world.physics_mut().physics_pipeline.counters.enable();
-    for _ in 0..200 {
-        scene.step()?;
-    }
+    let mut scene = Scene::warmed_up(dt, iterations, true)?;
     let mut sums: Sums = Default::default();
     let mut pairs = PairCounts::default();
     for _ in 0..steps {
@@ -214,25 +219,25 @@ fn timed_step(scene: &mut Scene, sums: &mut Sums) -> Result<(), Error> {
     scene.robot.post_step(scene.world.physics(), dt, tick);
     let ended = Instant::now();
     let c = &scene.world.physics().physics_pipeline.counters;
-    let ms = Duration::from_secs_f64;
-    let rapier = [
-        c.stages.user_changes.time_ms(),
-        c.stages.collision_detection_time.time_ms(),
-        c.cd.broad_phase_time.time_ms() + c.cd.final_broad_phase_time.time_ms(),
-        c.cd.narrow_phase_time.time_ms(),
-        c.stages.island_construction_time.time_ms(),
-        c.stages.solver_time.time_ms(),
-        c.solver.velocity_assembly_time.time_ms(),
-        c.solver.velocity_resolution_time.time_ms(),
+    let ms = |m: f64| Duration::from_secs_f64(m / 1e3);
+    // In the order of PART_NAMES.
+    let parts: Sums = [
+        ended - started,
+        servo - started,
+        stepped - servo,
+        ms(c.stages.user_changes.time_ms()),
+        ms(c.stages.collision_detection_time.time_ms()),
+        ms(c.cd.broad_phase_time.time_ms() + c.cd.final_broad_phase_time.time_ms()),
+        ms(c.cd.narrow_phase_time.time_ms()),
+        ms(c.stages.island_construction_time.time_ms()),
+        ms(c.stages.solver_time.time_ms()),
+        ms(c.solver.velocity_assembly_time.time_ms()),
+        ms(c.solver.velocity_resolution_time.time_ms()),
+        ended - stepped,
     ];
-    let parts = [ended - started, servo - started, stepped - servo];
     for (sum, d) in sums.iter_mut().zip(parts) {
         *sum += d;
     }
-    for (sum, m) in sums[3..11].iter_mut().zip(rapier) {
-        *sum += ms(m / 1e3);
-    }
-    sums[11] += ended - stepped;
     Ok(())
 }
 

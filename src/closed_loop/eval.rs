@@ -329,7 +329,12 @@ fn summarise(
     wall: f64,
 ) -> EvalReport {
     let demo_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.jerk).collect();
-    let demo_rms_jerk: Vec<f64> = demos.iter().flatten().map(|d| d.rms_jerk).collect();
+    let demo_rms_jerk: Vec<f64> = demos
+        .iter()
+        .flatten()
+        .map(|d| d.rms_jerk)
+        .filter(|v| v.is_finite())
+        .collect();
     let replays: Vec<&Trial> = demos.iter().flatten().map(|d| &d.replay).collect();
     let replay = ReplayReference {
         success_rate: replays.iter().filter(|t| t.success).count() as f64
@@ -357,7 +362,7 @@ fn summarise(
         attention_rate: Stat::of(&finite(&trials, |t| t.attention_rate)),
         tracking_error: Stat::of(&finite(&trials, |t| t.tracking_error)),
         demo_jerk: Stat::of(&demo_jerk),
-        demo_rms_jerk: Stat::of(&finite_values(demo_rms_jerk)),
+        demo_rms_jerk: Stat::of(&demo_rms_jerk),
         replay,
         failures: failure_counts(&trials),
         pca,
@@ -402,11 +407,6 @@ fn hidden_state_pca(
     let path = dir.join(format!("pca_{}_{}.png", task.name(), variant.name()));
     dpl_sim::render::save_png(&figure, &path)?;
     Ok(summaries)
-}
-
-/// The finite ones of `values`.
-fn finite_values(values: Vec<f64>) -> Vec<f64> {
-    values.into_iter().filter(|v| v.is_finite()).collect()
 }
 
 /// The finite values of `metric` over `trials` (faulted episodes have NaN metrics).

@@ -273,7 +273,8 @@ struct Episode<'t> {
     succeeded: Option<AtSuccess>,
 }
 
-/// The episode's state at its success.
+/// The episode's state at a moment (its success, or its end): the time, the task progress
+/// and how long each record was.
 #[derive(Debug, Clone, Copy)]
 struct AtSuccess {
     time: f64,
@@ -332,6 +333,18 @@ impl<'t> Episode<'t> {
         self.size > 0 || options.frames
     }
 
+    /// The episode's state now.
+    fn now(&self) -> AtSuccess {
+        AtSuccess {
+            time: self.scene.world.time(),
+            progress: self.task.progress(&self.scene),
+            tcp: self.record.tcp.len(),
+            points: self.record.points.len(),
+            steps: self.record.joints.len(),
+            frames: self.record.frames.len(),
+        }
+    }
+
     fn push_tcp(&mut self) {
         let p = self.scene.panda.tcp_pose().translation.vector;
         self.record.tcp.push([p.x, p.y, p.z]);
@@ -363,14 +376,7 @@ impl<'t> Episode<'t> {
     ) -> Result<Option<Ending>, Error> {
         let time = self.scene.world.time();
         if self.succeeded.is_none() && self.task.success(&self.scene) {
-            self.succeeded = Some(AtSuccess {
-                time,
-                progress: self.task.progress(&self.scene),
-                tcp: self.record.tcp.len(),
-                points: self.record.points.len(),
-                steps: self.record.joints.len(),
-                frames: self.record.frames.len(),
-            });
+            self.succeeded = Some(self.now());
         }
         if self.succeeded.is_some() && time >= self.options.jerk_window - 1e-9 {
             return Ok(Some(None));
@@ -511,16 +517,9 @@ impl<'t> Episode<'t> {
     }
 
     fn finish(self, index: usize, seed: u64, placement: &Placement, end: Ending) -> Trial {
-        let mut r = self.record;
         // A success stands whatever happened in the jerk window after it.
-        let at = self.succeeded.unwrap_or(AtSuccess {
-            time: self.scene.world.time(),
-            progress: self.task.progress(&self.scene),
-            tcp: r.tcp.len(),
-            points: r.points.len(),
-            steps: r.joints.len(),
-            frames: r.frames.len(),
-        });
+        let at = self.succeeded.unwrap_or_else(|| self.now());
+        let mut r = self.record;
         let window = if self.options.jerk_window > 0.0 {
             let samples = (self.options.jerk_window / self.sensor_dt + 1e-6).floor() as usize + 1;
             &r.tcp[..samples.min(r.tcp.len())]

@@ -35,6 +35,42 @@ pub fn load_split(dir: &Path, split: Split) -> Result<Sequences, Error> {
     })?)
 }
 
+/// A dataset as training reads it: its manifest, its training and (when it has one)
+/// validation sequences, and the task a checkpoint trained on it records.
+#[derive(Debug)]
+pub struct TrainingData {
+    /// The manifest.
+    pub manifest: Manifest,
+    /// Training sequences.
+    pub train: Sequences,
+    /// Validation sequences.
+    pub validation: Option<Sequences>,
+    /// What a checkpoint records of the task.
+    pub task: TaskMetadata,
+}
+
+/// Reads a dataset directory for training.
+pub fn load_training_data(dir: &Path) -> Result<TrainingData, Error> {
+    let manifest = read_manifest(dir)?;
+    let train = load_split(dir, Split::Train)?;
+    let validation = if manifest.splits.iter().any(|s| s == "validation") {
+        Some(load_split(dir, Split::Validation)?)
+    } else {
+        None
+    };
+    let task = TaskMetadata {
+        name: manifest.task.clone(),
+        control_hz: manifest.model_hz,
+        dataset: dir.display().to_string(),
+    };
+    Ok(TrainingData {
+        manifest,
+        train,
+        validation,
+        task,
+    })
+}
+
 /// What `dpl train` needs.
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
@@ -140,19 +176,13 @@ pub fn train(
     device: &Device,
     mut progress: impl FnMut(Progress),
 ) -> Result<RunSummary, Error> {
-    let manifest = read_manifest(&options.data)?;
-    let train_set = load_split(&options.data, Split::Train)?;
-    let validation = if manifest.splits.iter().any(|s| s == "validation") {
-        Some(load_split(&options.data, Split::Validation)?)
-    } else {
-        None
-    };
+    let TrainingData {
+        manifest,
+        train: train_set,
+        validation,
+        task,
+    } = load_training_data(&options.data)?;
     let dir = &options.out;
-    let task = TaskMetadata {
-        name: manifest.task.clone(),
-        control_hz: manifest.model_hz,
-        dataset: options.data.display().to_string(),
-    };
     let mut trainer = if options.resume {
         resumed_trainer(options, &manifest, device)?
     } else {

@@ -3,6 +3,7 @@
 //! figures shown inline (Markdown images, so the report reads on a code host).
 
 use super::profile::{Profile, ProfileSettings};
+use super::protocol::Family;
 use crate::closed_loop::metrics::{fisher_exact, mean_std, wilson_interval};
 use crate::machine::Machine;
 use crate::run::selection::Selection;
@@ -148,7 +149,7 @@ impl Table {
     }
 
     fn paper(self, task: &str, model: Variant) -> String {
-        let Some(t) = paper_index(task).filter(|_| self != Self::RmsJerk) else {
+        let Some(t) = paper_index(task) else {
             return "–".into();
         };
         let m = model_index(model);
@@ -237,8 +238,10 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
     );
     let _ = writeln!(
         r,
-        "Protocol {}: every number here comes from *test* placements (seeds 20000 + training seed), which nothing else draws from; checkpoints are chosen at *selection* placements (seeds 500 + training seed); settings are chosen at *development* placements (every other seed). See docs/evaluation.md.\n",
-        s.protocol
+        "Protocol {}: every number here comes from *test* placements (seeds {} + training seed), which nothing else draws from; checkpoints are chosen at *selection* placements (seeds {} + training seed); settings are chosen at *development* placements (every other seed). See docs/evaluation.md.\n",
+        s.protocol,
+        Family::Test.seed(0),
+        Family::Selection.seed(0)
     );
     if s.select_every > 0 {
         let _ = writeln!(
