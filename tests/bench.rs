@@ -97,11 +97,22 @@ fn bench_physics_breakdown() {
 fn bench_render() {
     let v = bench(&["render", "--size", "16", "--frames", "3"]);
     positive(&v, "fps");
+    positive(&v, "tiles_per_second");
     assert_eq!(v["size"], 16);
     assert_eq!(v["frames"], 3);
+    assert_eq!(v["tiles"], 1);
     for key in ["backend", "adapter"] {
         assert!(v[key].as_str().is_some_and(|s| !s.is_empty()), "{key}: {v}");
     }
+    let tiled = bench(&["render", "--size", "16", "--frames", "2", "--tiles", "3"]);
+    positive(&tiled, "tiles_per_second");
+    assert_eq!(tiled["tiles"], 3);
+    let out = Command::new(env!("CARGO_BIN_EXE_dpl"))
+        .args(["bench", "render", "--tiles", "0"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--tiles"));
 }
 
 #[test]
@@ -165,14 +176,16 @@ fn bench_train_with_its_breakdown() {
 
 #[test]
 fn bench_rollout() {
-    let v = bench(&["rollout", "--task", "picking", "--trials", "1"]);
+    let v = bench(&["rollout", "--task", "picking", "--trials", "2"]);
     let results = v["results"].as_array().unwrap();
     assert_eq!(results[0]["threads"], 1);
+    assert_eq!(results[0]["loop"], "sequential");
+    assert_eq!(results.last().unwrap()["loop"], "batched");
     for r in results {
         positive(r, "realtime_factor");
         positive(r, "wall_seconds");
         assert_eq!(r["task"], "picking");
-        assert_eq!(r["trials"], r["threads"]);
+        assert_eq!(r["trials"], 2);
     }
 }
 

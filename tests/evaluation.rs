@@ -9,7 +9,7 @@
 use dpl_model::burn::prelude::Device;
 use dpl_model::{Checkpoint, DplConfig, TaskMetadata, TrainConfig, Trainer, Variant};
 use dpl_sim::render::{Renderer, RendererConfig};
-use dpl_testbed::closed_loop::eval::{EvalOptions, EvalReport, evaluate};
+use dpl_testbed::closed_loop::eval::{Batching, EvalOptions, EvalReport, evaluate};
 use dpl_testbed::pipeline::training::{TrainOptions, load_split, train};
 use dpl_testbed::run::config::ConfigSources;
 use dpl_testbed::run::load_run;
@@ -200,6 +200,8 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
     );
     shared_references_give_the_same_report(&trained, &options, &ours);
     the_thread_count_does_not_matter(&trained, &options, &ours);
+    the_batching_does_not_matter(&trained, &options, &ours);
+    a_model_stress_run_is_its_episodes_alone(&trained);
     bad_input_is_refused(&run, tmp.path());
 }
 
@@ -280,6 +282,63 @@ fn the_thread_count_does_not_matter(
         ] {
             assert_eq!(x.to_bits(), y.to_bits(), "trial {}", a.index);
         }
+    }
+}
+
+/// Every trial alone on a worker, or in lockstep batches of 3 (a batch of 3 and one of
+/// 1), gives the trials of one lockstep batch of all: the same JSON, bit for bit.
+fn the_batching_does_not_matter(trained: &Checkpoint, options: &EvalOptions, ours: &EvalReport) {
+    let expected = serde_json::to_string(&ours.trials).unwrap();
+    for batching in [Batching::Sequential, Batching::Of(3)] {
+        let o = EvalOptions {
+            batching,
+            pca_dir: None,
+            ..options.clone()
+        };
+        let report = evaluate(trained, TASK, &o).unwrap();
+        let got = serde_json::to_string(&report.trials).unwrap();
+        assert!(
+            got == expected,
+            "{batching:?}: {got}\nvs all in one batch: {expected}"
+        );
+    }
+}
+
+/// A model's stress episodes, stepped in lockstep batches, are each what the episode gives
+/// alone: the same result JSON, bit for bit.
+fn a_model_stress_run_is_its_episodes_alone(trained: &Checkpoint) {
+    use dpl_testbed::closed_loop::stress::{
+        EpisodeResult, StressOptions, StressPolicy, run_episode, stress,
+    };
+    let seen = std::sync::Mutex::new(Vec::new());
+    let progress = |r: &EpisodeResult| seen.lock().unwrap().push(r.clone());
+    let options = StressOptions {
+        episodes: 3,
+        seed: 2,
+        ranges: dpl_tasks::StressRanges::default(),
+        threads: Some(2),
+        stop: None,
+        progress: &progress,
+    };
+    let tasks = [dpl_tasks::task(TASK).unwrap()];
+    let report = stress(&tasks, StressPolicy::Model(trained), &options).unwrap();
+    assert_eq!(report.tasks[0].episodes, 3);
+    let mut batched = seen.into_inner().unwrap();
+    batched.sort_by_key(|r| r.index);
+    assert_eq!(batched.len(), 3);
+    let mut renderer = Renderer::new(RendererConfig::default()).unwrap();
+    let mut policy = Some(dpl_model::Policy::from_checkpoint(trained, &Device::default()).unwrap());
+    for r in &batched {
+        let (alone, _) = run_episode(
+            &*tasks[0],
+            r.index,
+            &r.spec,
+            &mut policy,
+            Some(&mut renderer),
+            false,
+        );
+        let json = |e: &EpisodeResult| serde_json::to_string(e).unwrap();
+        assert_eq!(json(&alone), json(r), "episode {}", r.index);
     }
 }
 

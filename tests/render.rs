@@ -97,6 +97,59 @@ fn golden_panda_pose_birdseye_with_cube() {
     check_golden("panda_pose_birdseye_128.png", &frame);
 }
 
+/// A tile of a tiled render is byte for byte the single-camera frame of its scene, at any
+/// position among any other tiles: the three task scenes at distinct placements and the
+/// golden scenes, rendered alone, tiled, tiled in reverse and as a subset.
+#[test]
+fn golden_tiles_are_the_single_camera_frames() {
+    let mut scenes: Vec<(World, Camera)> = Vec::new();
+    for (k, task) in dpl_tasks::tasks().into_iter().enumerate() {
+        let placement = dpl_tasks::Placement {
+            dx: 0.02 * k as f64 - 0.02,
+            dy: 0.015 - 0.01 * k as f64,
+            yaw: 0.0,
+            split: dpl_tasks::Split::Evaluation,
+        };
+        let scene = task.build(&placement, 3 + k as u64).unwrap();
+        scenes.push((scene.world, task.camera(64)));
+    }
+    let (ready, _) = panda_on_table(&panda::READY).unwrap();
+    scenes.push((ready, CameraKind::Task.camera(64)));
+    let (mut posed, _) = panda_on_table(&POSE).unwrap();
+    with_red_cube(&mut posed);
+    scenes.push((posed, CameraKind::Birdseye.camera(64)));
+    let mut r = renderer();
+    let single: Vec<Frame> = scenes
+        .iter()
+        .map(|(w, c)| r.render(w, c).unwrap())
+        .collect();
+    check_golden("panda_ready_task_64.png", &single[3]);
+    let views: Vec<(&World, &Camera)> = scenes.iter().map(|(w, c)| (w, c)).collect();
+    let tiled = r.render_tiles(&views).unwrap();
+    let reversed: Vec<_> = views.iter().rev().copied().collect();
+    let mut tiled_reversed = r.render_tiles(&reversed).unwrap();
+    tiled_reversed.reverse();
+    let subset = r.render_tiles(&[views[4], views[1]]).unwrap();
+    for (k, frame) in single.iter().enumerate() {
+        assert!(tiled[k] == *frame, "tile {k} differs from its single frame");
+        assert!(
+            tiled_reversed[k] == *frame,
+            "tile {k} (reversed order) differs"
+        );
+    }
+    assert!(subset[0] == single[4] && subset[1] == single[1]);
+    // The tiles are five different images, not one repeated.
+    for k in 1..single.len() {
+        assert!(
+            single[k] != single[k - 1],
+            "scenes {k} and {} render alike",
+            k - 1
+        );
+    }
+    // And a fresh renderer's single frame is the same again.
+    assert!(renderer().render(views[2].0, views[2].1).unwrap() == single[2]);
+}
+
 /// The golden comparison is sensitive: a camera moved by a few centimetres fails it.
 #[test]
 fn golden_comparison_detects_a_moved_camera() {

@@ -114,6 +114,84 @@ fn rendering_is_deterministic() {
     assert_eq!(r.render(&world, &cam).unwrap().as_raw(), a.as_raw());
 }
 
+/// Asserts two frames are byte for byte the same, naming how many bytes differ.
+fn same(a: &Frame, b: &Frame, what: &str) {
+    assert_eq!((a.width(), a.height()), (b.width(), b.height()), "{what}");
+    let differ = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .filter(|(x, y)| x != y)
+        .count();
+    assert!(
+        differ == 0,
+        "{what}: {differ} of {} bytes differ",
+        a.as_raw().len()
+    );
+}
+
+/// Tiles rendered together are the frames rendered alone, with and without MSAA, as
+/// the number of tiles grows and shrinks; tiles of different sizes are refused.
+#[test]
+fn tiles_are_the_frames_rendered_alone() {
+    let worlds: Vec<World> = (0..5)
+        .map(|k| {
+            let mut w = cube_world([0.3 + 0.04 * f64::from(k), 0.03 * f64::from(k), 0.1], 0.05);
+            TableBuilder::new().build(&mut w);
+            w
+        })
+        .collect();
+    let cameras: Vec<Camera> = (0..5)
+        .map(|k| {
+            Camera::new(
+                [1.2, 0.4 - 0.2 * f64::from(k), 0.7],
+                [0.35, 0.0, 0.05],
+                [0.0, 0.0, 1.0],
+                45.0,
+                48,
+                40,
+            )
+        })
+        .collect();
+    for msaa in [4, 1] {
+        let mut r = Renderer::new(RendererConfig {
+            msaa,
+            ..RendererConfig::default()
+        })
+        .unwrap();
+        let alone: Vec<Frame> = worlds
+            .iter()
+            .zip(&cameras)
+            .map(|(w, c)| r.render(w, c).unwrap())
+            .collect();
+        let views: Vec<(&World, &Camera)> = worlds.iter().zip(&cameras).collect();
+        let together = r.render_tiles(&views).unwrap();
+        for (k, (t, a)) in together.iter().zip(&alone).enumerate() {
+            same(t, a, &format!("msaa {msaa}, tile {k} of 5"));
+        }
+        // Fewer tiles than the targets hold, in another order, then one alone again.
+        let two = r.render_tiles(&[views[3], views[0]]).unwrap();
+        same(&two[0], &alone[3], &format!("msaa {msaa}, tile 0 of 2"));
+        same(&two[1], &alone[0], &format!("msaa {msaa}, tile 1 of 2"));
+        same(
+            &r.render(&worlds[2], &cameras[2]).unwrap(),
+            &alone[2],
+            "alone again",
+        );
+    }
+    let mut r = renderer();
+    assert!(r.render_tiles(&[]).unwrap().is_empty());
+    let small = cameras[1].with_size(32, 32);
+    let err = r
+        .render_tiles(&[(&worlds[0], &cameras[0]), (&worlds[1], &small)])
+        .unwrap_err();
+    assert!(
+        matches!(err, RenderError::TileSize { tile: 1, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("32x32"), "{err}");
+}
+
 /// A cube between the light and the table darkens the table: there is a shadow.
 #[test]
 fn objects_cast_shadows() {

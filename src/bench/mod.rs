@@ -15,7 +15,7 @@ pub use train::{
 };
 
 use crate::Error;
-use crate::closed_loop::eval::{EvalOptions, evaluate};
+use crate::closed_loop::eval::{Batching, EvalOptions, evaluate};
 use crate::scene::{CameraKind, panda_on_table};
 use dpl_model::burn::prelude::Device;
 use dpl_model::{Checkpoint, DplConfig, Normalization, TaskMetadata, TrainConfig, Trainer};
@@ -28,8 +28,12 @@ use std::time::Instant;
 /// `dpl bench render`.
 #[derive(Debug, Clone, Serialize)]
 pub struct RenderBench {
-    /// Frames per second, readback included.
+    /// Tiled renders (submissions) per second, readback included.
     pub fps: f64,
+    /// Tiles per second: `fps` × `tiles`.
+    pub tiles_per_second: f64,
+    /// Tiles per submission (scenes rendered together).
+    pub tiles: usize,
     /// Image side.
     pub size: u32,
     /// wgpu backend.
@@ -38,49 +42,81 @@ pub struct RenderBench {
     pub adapter: String,
     /// MSAA samples.
     pub msaa: u32,
-    /// Frames timed.
+    /// Side of the shadow map (texels).
+    pub shadow_map: u32,
+    /// Submissions timed.
     pub frames: usize,
 }
 
-/// Frames per second of the off-screen renderer: the Panda, the table and a cube from the
-/// task camera, readback included (the arm moves between frames; only rendering is timed),
-/// after 20 warm-up frames.
-pub fn render(size: u32, frames: usize) -> Result<RenderBench, Error> {
-    if frames == 0 {
-        return Err(Error::Run("--frames must be > 0".into()));
-    }
-    let (mut world, mut robot) = panda_on_table(&panda::READY)?;
+/// The most tiles `dpl bench render` takes.
+const MAX_BENCH_TILES: usize = 1024;
+
+/// The Panda, the table and a red cube; scene `k`'s cube sits `k` cm further along y.
+fn render_scene(k: usize) -> Result<(dpl_sim::World, dpl_robots::panda::Panda), Error> {
+    let (mut world, robot) = panda_on_table(&panda::READY)?;
+    let y = 0.01 * (k % 10) as f64 - 0.05;
     let (_, cube) = BoxBuilder::cube(0.05, 0.1)
-        .position([0.45, 0.0, 0.025])
+        .position([0.45, y, 0.025])
         .build(&mut world);
     world
         .visuals_mut()
         .set_material(cube, dpl_sim::Material::solid(0.8, 0.05, 0.05));
+    Ok((world, robot))
+}
+
+/// Frames per second of the off-screen renderer: `tiles` scenes (the Panda, the table and
+/// a cube, each arm on its own phase of a slow sweep) from the task camera, rendered as the
+/// tiles of one submission with one readback (the arms move between renders; only
+/// rendering is timed), after a warm-up.
+pub fn render(
+    size: u32,
+    frames: usize,
+    tiles: usize,
+    config: RendererConfig,
+) -> Result<RenderBench, Error> {
+    if frames == 0 {
+        return Err(Error::Run("--frames must be > 0".into()));
+    }
+    if tiles == 0 || tiles > MAX_BENCH_TILES {
+        return Err(Error::Run(format!(
+            "--tiles {tiles} is invalid: it must be between 1 and {MAX_BENCH_TILES}"
+        )));
+    }
+    let mut scenes = (0..tiles)
+        .map(render_scene)
+        .collect::<Result<Vec<_>, _>>()?;
     let camera = CameraKind::Task.camera(size);
     camera.validate()?;
-    let mut renderer = Renderer::new(RendererConfig::default())?;
-    for _ in 0..20 {
-        renderer.render(&world, &camera)?;
-    }
+    let mut renderer = Renderer::new(config)?;
+    let warm_up = if tiles == 1 { 20 } else { 3 };
     let mut busy = std::time::Duration::ZERO;
-    for k in 0..frames {
-        let mut q = panda::READY;
-        q[0] = 0.3 * (k as f64 * 0.02).sin();
-        robot.command_joints(&q)?;
-        for _ in 0..world.clock().steps_per_sensor() {
-            world.step_with(&mut robot);
+    for k in 0..warm_up + frames {
+        for (i, (world, robot)) in scenes.iter_mut().enumerate() {
+            let mut q = panda::READY;
+            q[0] = 0.3 * ((k + 7 * i) as f64 * 0.02).sin();
+            robot.command_joints(&q)?;
+            for _ in 0..world.clock().steps_per_sensor() {
+                world.step_with(robot);
+            }
         }
+        let views: Vec<_> = scenes.iter().map(|(w, _)| (w, &camera)).collect();
         let start = Instant::now();
-        std::hint::black_box(renderer.render(&world, &camera)?);
-        busy += start.elapsed();
+        std::hint::black_box(renderer.render_tiles(&views)?);
+        if k >= warm_up {
+            busy += start.elapsed();
+        }
     }
     let adapter = renderer.adapter();
+    let fps = frames as f64 / busy.as_secs_f64();
     Ok(RenderBench {
-        fps: frames as f64 / busy.as_secs_f64(),
+        fps,
+        tiles_per_second: fps * tiles as f64,
+        tiles,
         size,
         backend: adapter.backend.clone(),
         adapter: adapter.name.clone(),
         msaa: renderer.config().msaa,
+        shadow_map: renderer.config().shadow_map_size,
         frames,
     })
 }
@@ -135,11 +171,14 @@ pub fn demos(num: usize) -> Result<DemosBench, Error> {
     })
 }
 
-/// One thread count of `dpl bench rollout`.
+/// One loop and thread count of `dpl bench rollout`.
 #[derive(Debug, Clone, Serialize)]
 pub struct RolloutResult {
     /// Task.
     pub task: String,
+    /// `sequential` (each trial alone on a worker) or `batched` (all trials in lockstep).
+    #[serde(rename = "loop")]
+    pub stepping: String,
     /// Worker threads.
     pub threads: usize,
     /// Simulated seconds per wall second over all trials.
@@ -157,9 +196,10 @@ pub struct RolloutBench {
     pub results: Vec<RolloutResult>,
 }
 
-/// Simulated seconds per wall second of full closed-loop trials (physics, rendering and
-/// the Table-I model (iii) with untrained weights) on one thread and on all cores:
-/// `trials` trials per thread.
+/// Simulated seconds per wall second of a `trials`-trial evaluation (physics, rendering
+/// and the Table-I model (iii) at 64×64 with untrained weights): each trial alone on one
+/// thread and on all cores, then all trials in lockstep on all cores. Only the trials are
+/// timed (not the demonstrator's references).
 pub fn rollout(task_name: &str, trials: usize) -> Result<RolloutBench, Error> {
     if trials == 0 {
         return Err(Error::Run("--trials must be > 0".into()));
@@ -167,20 +207,37 @@ pub fn rollout(task_name: &str, trials: usize) -> Result<RolloutBench, Error> {
     let task = dpl_tasks::task(task_name)?;
     let ckpt = untrained_checkpoint(task.as_ref())?;
     let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
-    let mut counts = vec![1];
+    let mut rows = vec![(Batching::Sequential, 1)];
     if cores > 1 {
-        counts.push(cores);
+        rows.push((Batching::Sequential, cores));
     }
+    rows.push((Batching::All, cores));
+    let references = std::sync::Arc::new(crate::closed_loop::eval::references(
+        task.name(),
+        &EvalOptions {
+            trials,
+            ..EvalOptions::default()
+        },
+        ckpt.meta.task.control_hz,
+    )?);
     let mut results = Vec::new();
-    for threads in counts {
+    for (batching, threads) in rows {
         let options = EvalOptions {
-            trials: trials * threads,
+            trials,
             threads: Some(threads),
+            batching,
+            references: Some(std::sync::Arc::clone(&references)),
             ..EvalOptions::default()
         };
         let r = evaluate(&ckpt, task.name(), &options)?;
         results.push(RolloutResult {
             task: task.name().into(),
+            stepping: if batching == Batching::Sequential {
+                "sequential"
+            } else {
+                "batched"
+            }
+            .into(),
             threads,
             realtime_factor: r.realtime_factor,
             wall_seconds: r.wall_seconds,

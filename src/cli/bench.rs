@@ -2,21 +2,24 @@
 //! [`dpl_testbed::bench`]'s.
 
 use clap::Subcommand;
+use clap::builder::TypedValueParser as _;
 use dpl_model::Kernels;
 use dpl_testbed::bench::{self, Backend, TrainBenchOptions};
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
-    /// Simulated seconds per wall-clock second of full closed-loop trials (physics,
-    /// rendering and the Table-I model, untrained weights) on one core and on all cores.
+    /// Simulated seconds per wall-clock second of an evaluation's closed-loop trials
+    /// (physics, rendering and the Table-I model at 64×64, untrained weights): each trial
+    /// alone on one core and on all cores, then all trials in lockstep batches.
     Rollout {
         /// Task.
         #[arg(long, default_value = "drawer")]
         task: String,
-        /// Trials per thread count.
-        #[arg(long, default_value_t = 4)]
+        /// Trials of each evaluation (36: a Table-II evaluation).
+        #[arg(long, default_value_t = 36)]
         trials: usize,
-        /// Print JSON: {"results": [{"threads", "realtime_factor", "wall_seconds"}]}.
+        /// Print JSON: {"results": [{"task", "loop", "threads", "realtime_factor",
+        /// "wall_seconds", "trials"}]}.
         #[arg(long)]
         json: bool,
     },
@@ -117,13 +120,46 @@ pub enum BenchCommand {
         /// Image side in pixels.
         #[arg(long, default_value_t = 64)]
         size: u32,
-        /// Frames to time.
+        /// Renders (submissions) to time.
         #[arg(long, default_value_t = 2000)]
         frames: usize,
-        /// Print JSON: {"fps", "size", "backend", "adapter"}.
+        /// Scenes rendered together as the tiles of one submission (one readback).
+        #[arg(long, default_value_t = 1)]
+        tiles: usize,
+        /// Multisample count: 4 (the testbed's frames) or 1 (to measure what MSAA costs).
+        #[arg(long, default_value_t = 4, value_parser = clap::builder::PossibleValuesParser::new(["1", "4"]).map(|s| s.parse::<u32>().unwrap_or(4)))]
+        msaa: u32,
+        /// Side of the shadow map in texels (256: the testbed's frames; others measure
+        /// what the shadow pass costs).
+        #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4096))]
+        shadow_map: u32,
+        /// Print JSON: {"fps", "tiles_per_second", "tiles", "size", "backend", "adapter",
+        /// "msaa", "frames"}.
         #[arg(long)]
         json: bool,
     },
+}
+
+/// `dpl bench render` with `(msaa, shadow map side)`.
+fn render(
+    size: u32,
+    frames: usize,
+    tiles: usize,
+    (msaa, shadow_map): (u32, u32),
+    json: bool,
+) -> anyhow::Result<()> {
+    let config = dpl_sim::render::RendererConfig {
+        msaa,
+        shadow_map_size: shadow_map,
+        ..Default::default()
+    };
+    let r = bench::render(size, frames, tiles, config)?;
+    emit(json, &r, || {
+        println!(
+            "render: {:.0} tiles/s at {size}x{size}, {tiles} per submission ({:.1} submissions/s; {} on {}, MSAA {}x, shadow map {}², readback included)",
+            r.tiles_per_second, r.fps, r.adapter, r.backend, r.msaa, r.shadow_map
+        );
+    })
 }
 
 /// Prints `value` as one line of JSON, or `text` otherwise.
@@ -144,8 +180,8 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             emit(json, &r, || {
                 for x in &r.results {
                     println!(
-                        "rollout: {} on {} thread(s): {:.2} simulated s per wall s ({} trials, {:.1} s wall)",
-                        x.task, x.threads, x.realtime_factor, x.trials, x.wall_seconds
+                        "rollout: {} {} on {} thread(s): {:.2} simulated s per wall s ({} trials, {:.1} s wall)",
+                        x.task, x.stepping, x.threads, x.realtime_factor, x.trials, x.wall_seconds
                     );
                 }
             })
@@ -206,15 +242,14 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
                 }
             })
         }
-        BenchCommand::Render { size, frames, json } => {
-            let r = bench::render(size, frames)?;
-            emit(json, &r, || {
-                println!(
-                    "render: {:.0} frames/s at {size}x{size} ({} on {}, MSAA {}x, shadows, readback included)",
-                    r.fps, r.adapter, r.backend, r.msaa
-                );
-            })
-        }
+        BenchCommand::Render {
+            size,
+            frames,
+            tiles,
+            msaa,
+            shadow_map,
+            json,
+        } => render(size, frames, tiles, (msaa, shadow_map), json),
         BenchCommand::Physics {
             dt,
             steps,

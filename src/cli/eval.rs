@@ -1,7 +1,7 @@
 //! `dpl eval` and `dpl reproduce`.
 
 use clap::Args;
-use dpl_testbed::closed_loop::eval::{EvalOptions, EvalReport, evaluate, trials_csv};
+use dpl_testbed::closed_loop::eval::{Batching, EvalOptions, EvalReport, evaluate, trials_csv};
 use dpl_testbed::closed_loop::interpolation::Interpolation;
 use dpl_testbed::closed_loop::rollout::GripperInput;
 use dpl_testbed::pipeline::reproduce::{Profile, ReproduceOptions, reproduce};
@@ -28,6 +28,15 @@ pub struct EvalArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Trials stepped in lockstep per batch: their task cameras rendered as the tiles of
+    /// one pass, their policies and physics in parallel (0: all trials in one batch). The
+    /// trials are the same, bit for bit, for any batch size.
+    #[arg(long, default_value_t = 0)]
+    batch: usize,
+    /// Run each trial alone on a worker instead (the loop before batching; the same
+    /// trials).
+    #[arg(long, conflicts_with = "batch")]
+    sequential: bool,
     /// Input mixing α: x = α·observed + (1−α)·predicted (joint modalities).
     #[arg(long, default_value_t = 1.0)]
     alpha: f64,
@@ -185,6 +194,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             gripper_input: args.gripper_input,
             range_scale: 1.0,
             references: None,
+            batching: batching(args.batch, args.sequential),
         },
     )?;
     print_report(&report);
@@ -214,4 +224,13 @@ pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<()> {
     })?;
     println!("{summary}");
     Ok(())
+}
+
+/// The batching `--batch N` and `--sequential` ask for.
+pub(crate) fn batching(batch: usize, sequential: bool) -> Batching {
+    match (sequential, batch) {
+        (true, _) => Batching::Sequential,
+        (false, 0) => Batching::All,
+        (false, n) => Batching::Of(n),
+    }
 }

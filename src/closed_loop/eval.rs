@@ -6,7 +6,9 @@
 use super::controller::CommandReplay;
 use super::interpolation::Interpolation;
 use super::metrics::{jerk_sum, mean_std, pca, rms_jerk};
-use super::rollout::{GripperInput, RolloutOptions, Trial, guarded, rollout};
+use super::rollout::{
+    BatchTrial, GripperInput, RolloutOptions, Trial, guarded, rollout, rollout_batch,
+};
 use crate::Error;
 use crate::json::{f64_or_nan, vec_f64_or_nan};
 use crate::parallel::thread_pool;
@@ -43,6 +45,9 @@ pub struct EvalOptions {
     pub gripper_input: GripperInput,
     /// Placements spread: 1 = the training square.
     pub range_scale: f64,
+    /// How the trials are stepped: in lockstep batches (the default: all of them in one)
+    /// or each alone on a worker. The trials are the same either way, bit for bit.
+    pub batching: Batching,
     /// The scripted demonstrator's references computed beforehand ([`references`]), for
     /// evaluating several models at the same placements; computed here when absent or
     /// made for other placements, control rate or interpolation.
@@ -63,9 +68,45 @@ impl Default for EvalOptions {
             gripper_input: GripperInput::default(),
             range_scale: 1.0,
             references: None,
+            batching: Batching::default(),
         }
     }
 }
+
+/// How an evaluation steps its trials.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Batching {
+    /// Every trial in one lockstep batch ([`rollout_batch`]).
+    #[default]
+    All,
+    /// Lockstep batches of this many trials, one after another.
+    Of(usize),
+    /// Each trial alone ([`rollout`]) on a worker thread with its own renderer: the loop
+    /// before batching, kept for comparison.
+    Sequential,
+}
+
+impl Batching {
+    /// Trials per lockstep batch for `trials` trials (`None`: sequential); at most
+    /// [`RECORDING_BATCH`] while frames are recorded, whose GIFs are written per batch.
+    fn width(self, trials: usize, recording: bool) -> Option<usize> {
+        let width = match self {
+            Self::All => trials,
+            Self::Of(n) => n.min(trials),
+            Self::Sequential => return None,
+        };
+        let cap = if recording {
+            RECORDING_BATCH
+        } else {
+            usize::MAX
+        };
+        Some(width.clamp(1, cap))
+    }
+}
+
+/// The most trials one lockstep batch holds while their frames are recorded for GIFs (a
+/// trial's frames are kept until its batch ends).
+pub const RECORDING_BATCH: usize = 4;
 
 /// Mean ± standard deviation over trials.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
@@ -206,8 +247,9 @@ pub fn run_trials(
     trials_on(ckpt, task.as_ref(), options, &setup, &[])
 }
 
-/// The trials of [`run_trials`] at the placements and scene seeds of `setup`, on its pool;
-/// trial i drives on through `windows[i]` seconds after a success (none: it stops there).
+/// The trials of [`run_trials`] at the placements and scene seeds of `setup`, on its pool,
+/// stepped as `options.batching` says; trial i drives on through `windows[i]` seconds
+/// after a success (none: it stops there).
 fn trials_on(
     ckpt: &Checkpoint,
     task: &dyn Task,
@@ -215,10 +257,73 @@ fn trials_on(
     setup: &TrialSetup,
     windows: &[f64],
 ) -> Result<Vec<Trial>, Error> {
+    let specs: Vec<BatchTrial<'_>> = (0..options.trials)
+        .map(|i| BatchTrial {
+            index: i,
+            seed: setup.seeds[i],
+            placement: &setup.placements[i],
+            options: RolloutOptions {
+                frames: options.gif_dir.is_some(),
+                hidden: i == 0 && options.pca_dir.is_some(),
+                alpha: options.alpha,
+                interpolation: options.interpolation,
+                gripper_input: options.gripper_input,
+                jerk_window: windows.get(i).copied().unwrap_or(0.0),
+                ..RolloutOptions::default()
+            },
+        })
+        .collect();
+    let recording = options.gif_dir.is_some();
+    let mut trials = match options.batching.width(options.trials, recording) {
+        Some(width) => batched_trials(ckpt, task, options, setup, &specs, width)?,
+        None => sequential_trials(ckpt, task, options, setup, &specs)?,
+    };
+    trials.sort_by_key(|t| t.index);
+    Ok(trials)
+}
+
+/// The trials in lockstep batches of `width`: `width` policies and a renderer per thread
+/// for all of them.
+fn batched_trials(
+    ckpt: &Checkpoint,
+    task: &dyn Task,
+    options: &EvalOptions,
+    setup: &TrialSetup,
+    specs: &[BatchTrial<'_>],
+    width: usize,
+) -> Result<Vec<Trial>, Error> {
     let device = dpl_model::burn::prelude::Device::default();
-    let results: Vec<Result<Trial, Error>> = setup.pool.install(|| {
-        (0..options.trials)
-            .into_par_iter()
+    let mut policies = (0..width)
+        .map(|_| Policy::from_checkpoint(ckpt, &device))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut renderers = (0..setup.pool.current_num_threads().min(width))
+        .map(|_| Renderer::new(RendererConfig::default()))
+        .collect::<Result<Vec<_>, _>>()?;
+    setup.pool.install(|| {
+        let mut trials = Vec::with_capacity(specs.len());
+        for batch in specs.chunks(width) {
+            let controllers = &mut policies[..batch.len()];
+            for mut trial in rollout_batch(task, batch, controllers, &mut renderers)? {
+                write_trial_files(&mut trial, options, control_dt(ckpt))?;
+                trials.push(trial);
+            }
+        }
+        Ok(trials)
+    })
+}
+
+/// Each trial alone on a worker of the pool, every worker with its renderer and policy.
+fn sequential_trials(
+    ckpt: &Checkpoint,
+    task: &dyn Task,
+    options: &EvalOptions,
+    setup: &TrialSetup,
+    specs: &[BatchTrial<'_>],
+) -> Result<Vec<Trial>, Error> {
+    let device = dpl_model::burn::prelude::Device::default();
+    setup.pool.install(|| {
+        specs
+            .par_iter()
             .map_init(
                 || -> Result<(Renderer, Policy), Error> {
                     Ok((
@@ -226,31 +331,26 @@ fn trials_on(
                         Policy::from_checkpoint(ckpt, &device)?,
                     ))
                 },
-                |state, i| {
+                |state, t| {
                     let (renderer, policy) =
                         state.as_mut().map_err(|e| Error::Run(e.to_string()))?;
-                    let (p, seed) = (&setup.placements[i], setup.seeds[i]);
-                    let ro = RolloutOptions {
-                        frames: options.gif_dir.is_some(),
-                        hidden: i == 0 && options.pca_dir.is_some(),
-                        alpha: options.alpha,
-                        interpolation: options.interpolation,
-                        gripper_input: options.gripper_input,
-                        jerk_window: windows.get(i).copied().unwrap_or(0.0),
-                        ..RolloutOptions::default()
-                    };
-                    let mut trial = guarded(i, seed, p, || {
-                        rollout(task, p, i, seed, policy, Some(renderer), ro)
+                    let mut trial = guarded(t.index, t.seed, t.placement, || {
+                        rollout(
+                            task,
+                            t.placement,
+                            t.index,
+                            t.seed,
+                            policy,
+                            Some(renderer),
+                            t.options,
+                        )
                     });
                     write_trial_files(&mut trial, options, control_dt(ckpt))?;
                     Ok(trial)
                 },
             )
             .collect()
-    });
-    let mut trials = results.into_iter().collect::<Result<Vec<_>, _>>()?;
-    trials.sort_by_key(|t| t.index);
-    Ok(trials)
+    })
 }
 
 /// A trial's GIF (its frames are dropped once written) and per-step trace, where asked for.

@@ -1,5 +1,6 @@
-//! The closed loop: a controller drives the simulated Panda at 10 Hz ([`rollout`]), trials
-//! at seeded placements in parallel with the paper's metrics ([`eval`], [`metrics`]),
+//! The closed loop: a controller drives the simulated Panda at 10 Hz ([`rollout`]; many
+//! episodes in lockstep with [`rollout::rollout_batch`]), trials at seeded placements with
+//! the paper's metrics ([`eval`], [`metrics`]),
 //! checkpoint selection by trials ([`select`]) and randomised stress runs ([`stress`]).
 //!
 //! ```text

@@ -5,7 +5,7 @@
 //! blow-up, NaN, IK failure) ends only its own episode. The report lists the seeds of
 //! every failure so that each one can be replayed exactly ([`replay`]).
 
-use super::rollout::{RolloutOptions, Trial, guarded, rollout};
+use super::rollout::{BatchTrial, RolloutOptions, Trial, guarded, rollout, rollout_batch};
 use crate::Error;
 use crate::parallel::{catch_panic, thread_pool};
 use crate::run::check_task;
@@ -212,7 +212,8 @@ pub struct StressOptions<'a> {
     pub ranges: StressRanges,
     /// Worker threads (default: all cores).
     pub threads: Option<usize>,
-    /// Set (e.g. by Ctrl-C) to stop: running episodes finish, the rest are skipped.
+    /// Set (e.g. by Ctrl-C) to stop: running episodes finish (a model's whole running
+    /// batch), the rest are skipped.
     pub stop: Option<&'a AtomicBool>,
     /// Called after every episode.
     pub progress: &'a (dyn Fn(&EpisodeResult) + Sync),
@@ -352,16 +353,75 @@ fn model_episode(
         )
     });
     let images = std::mem::take(&mut trial.frames);
-    let result = EpisodeResult {
-        index,
-        spec: *spec,
-        success: trial.success,
-        failure: trial.failure,
-        error: trial.error,
-        progress: trial.progress,
-        duration: trial.duration,
-    };
-    (result, images)
+    (EpisodeResult::of_trial(spec, trial), images)
+}
+
+impl EpisodeResult {
+    /// The result of a model's closed-loop trial of `spec`.
+    fn of_trial(spec: &EpisodeSpec, trial: Trial) -> Self {
+        Self {
+            index: trial.index,
+            spec: *spec,
+            success: trial.success,
+            failure: trial.failure,
+            error: trial.error,
+            progress: trial.progress,
+            duration: trial.duration,
+        }
+    }
+}
+
+/// Episodes per thread in one lockstep batch of a model's stress run.
+const BATCH_PER_THREAD: usize = 4;
+
+/// A model's episodes of `specs` on `pool`, in lockstep batches of
+/// [`BATCH_PER_THREAD`] per thread ([`rollout_batch`]: each episode is what it would be
+/// alone); no batch starts once the stop flag is set.
+fn model_results(
+    task: &dyn Task,
+    ckpt: &Checkpoint,
+    specs: &[EpisodeSpec],
+    options: &StressOptions<'_>,
+    pool: &rayon::ThreadPool,
+) -> Result<Vec<EpisodeResult>, Error> {
+    let stopped = || options.stop.is_some_and(|s| s.load(Ordering::Relaxed));
+    let threads = pool.current_num_threads().max(1);
+    let width = (BATCH_PER_THREAD * threads).min(specs.len()).max(1);
+    let device = dpl_model::burn::prelude::Device::default();
+    let mut policies = (0..width)
+        .map(|_| Policy::from_checkpoint(ckpt, &device))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut renderers = (0..threads.min(width))
+        .map(|_| Renderer::new(RendererConfig::default()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut results = Vec::with_capacity(specs.len());
+    pool.install(|| {
+        for (b, batch) in specs.chunks(width).enumerate() {
+            if stopped() {
+                break;
+            }
+            let trials: Vec<BatchTrial<'_>> = batch
+                .iter()
+                .enumerate()
+                .map(|(j, spec)| BatchTrial {
+                    index: b * width + j,
+                    seed: spec.seed,
+                    placement: &spec.placement,
+                    options: RolloutOptions {
+                        variation: spec.variation,
+                        ..RolloutOptions::default()
+                    },
+                })
+                .collect();
+            let controllers = &mut policies[..batch.len()];
+            for trial in rollout_batch(task, &trials, controllers, &mut renderers)? {
+                let r = EpisodeResult::of_trial(&specs[trial.index], trial);
+                (options.progress)(&r);
+                results.push(r);
+            }
+        }
+        Ok(results)
+    })
 }
 
 /// Per-thread state of a stress run: a renderer and a policy where the policy needs them.
@@ -454,6 +514,15 @@ fn stress_task(
         })
         .collect::<Result<_, _>>()?;
     let started = std::time::Instant::now();
+    if let StressPolicy::Model(ckpt) = policy {
+        let results = model_results(task, ckpt, &specs, options, pool)?;
+        return Ok(TaskStress::new(
+            task.name(),
+            options.episodes,
+            results,
+            started.elapsed().as_secs_f64(),
+        ));
+    }
     let results: Vec<Option<Result<EpisodeResult, Error>>> = pool.install(|| {
         specs
             .par_iter()

@@ -6,12 +6,12 @@ struct Globals {
     light_view_proj: mat4x4<f32>,
     // xyz: direction the light travels (normalised); w: ambient
     light_dir: vec4<f32>,
-    // x: 1 / shadow map size; y: depth bias
+    // x: 1 / shadow map size; y: depth bias; z: the tile's layer of the shadow maps
     shadow: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> globals: Globals;
-@group(0) @binding(1) var shadow_map: texture_depth_2d;
+@group(0) @binding(1) var shadow_maps: texture_depth_2d_array;
 @group(0) @binding(2) var shadow_sampler: sampler_comparison;
 
 // One drawn object: its pose, colour and pattern. Vertices carry the index of their object
@@ -74,11 +74,12 @@ fn lit_fraction(light_clip: vec4<f32>) -> f32 {
     }
     let depth = ndc.z - globals.shadow.y;
     let texel = globals.shadow.x;
+    let layer = i32(globals.shadow.z);
     var sum = 0.0;
     for (var dy = -1; dy <= 1; dy = dy + 1) {
         for (var dx = -1; dx <= 1; dx = dx + 1) {
             let offset = vec2<f32>(f32(dx), f32(dy)) * texel;
-            sum = sum + textureSampleCompareLevel(shadow_map, shadow_sampler, uv + offset, depth);
+            sum = sum + textureSampleCompareLevel(shadow_maps, shadow_sampler, uv + offset, layer, depth);
         }
     }
     return sum / 9.0;

@@ -1,0 +1,246 @@
+//! Trials in lockstep: at every control instant the running episodes' cameras are
+//! rendered as the tiles of one pass, then each episode's controller observes and acts and
+//! its physics steps to the next control instant, all episodes in parallel on the current
+//! rayon pool. Episodes that end drop out; the others go on.
+//!
+//! Nothing an episode computes depends on the others: each has its own world and its own
+//! controller, a tile is byte for byte the frame rendered alone, and the physics of a world
+//! runs on one thread whichever it is. So a trial is what [`super::rollout`] gives for it
+//! alone, whatever the batch, its order or the number of threads.
+
+use super::episode::{Ending, Episode, Views};
+use super::trial::{RolloutOptions, Trial};
+use crate::Error;
+use crate::closed_loop::controller::Controller;
+use crate::parallel::catch_panic;
+use dpl_sim::World;
+use dpl_sim::render::{Camera, Frame, Renderer};
+use dpl_tasks::{FailureKind, Placement, Task};
+use rayon::prelude::*;
+
+/// One trial of a batch: what [`super::rollout`] takes besides the task, the controller
+/// and the renderer.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchTrial<'p> {
+    /// Trial index.
+    pub index: usize,
+    /// Seed of the scene.
+    pub seed: u64,
+    /// Where the props are.
+    pub placement: &'p Placement,
+    /// The rollout's options.
+    pub options: RolloutOptions,
+}
+
+/// A running episode of the batch with its controller.
+struct Slot<'t, 'c, C> {
+    /// Position in the batch.
+    at: usize,
+    episode: Episode<'t>,
+    controller: &'c mut C,
+    views: Views,
+}
+
+/// Runs `trials` in lockstep, trial k driven by `controllers[k]`, and returns them in the
+/// order given. A fault (an error or a panic) ends only the episode it happened in, as
+/// [`super::guarded`] does for one; a failed render ends the episodes it was for.
+///
+/// Everything runs on the current rayon pool (install one to choose the threads): the
+/// controllers and the physics one episode per task, the renders one group of tiles per
+/// renderer (give one renderer per thread).
+pub fn rollout_batch<C: Controller + Send>(
+    task: &dyn Task,
+    trials: &[BatchTrial<'_>],
+    controllers: &mut [C],
+    renderers: &mut [Renderer],
+) -> Result<Vec<Trial>, Error> {
+    if controllers.len() != trials.len() {
+        return Err(Error::Run(format!(
+            "a batch of {} trials was given {} controllers",
+            trials.len(),
+            controllers.len()
+        )));
+    }
+    if renderers.is_empty() && !trials.is_empty() {
+        return Err(Error::Run(
+            "a batch of trials needs at least one renderer".into(),
+        ));
+    }
+    let mut done: Vec<Option<Trial>> = trials.iter().map(|_| None).collect();
+    let mut slots = Vec::with_capacity(trials.len());
+    for (at, (t, controller)) in trials.iter().zip(controllers.iter_mut()).enumerate() {
+        let started =
+            catch_panic(|| Episode::start(task, t.placement, t.seed, &mut *controller, t.options));
+        match flatten(started) {
+            Ok(episode) => slots.push(Slot {
+                at,
+                episode,
+                controller,
+                views: Views::default(),
+            }),
+            Err((kind, message)) => done[at] = Some(faulted(t, kind, message)),
+        }
+    }
+    while !slots.is_empty() {
+        end_due(&mut slots, trials, &mut done);
+        render(&mut slots, renderers, trials, &mut done);
+        let outcomes: Vec<_> = slots
+            .par_iter_mut()
+            .map(|s| {
+                let views = std::mem::take(&mut s.views);
+                flatten(catch_panic(|| {
+                    s.episode.control_period(&mut *s.controller, views)
+                }))
+            })
+            .collect();
+        let mut running = Vec::with_capacity(slots.len());
+        for (slot, outcome) in slots.into_iter().zip(outcomes) {
+            let t = &trials[slot.at];
+            match outcome {
+                Ok(None) => running.push(slot),
+                Ok(Some(end)) => done[slot.at] = Some(finish(slot.episode, t, end)),
+                Err((kind, message)) => done[slot.at] = Some(faulted(t, kind, message)),
+            }
+        }
+        slots = running;
+    }
+    Ok(done.into_iter().flatten().collect())
+}
+
+/// A guarded call's result with its fault classified: an error or a panic, with the
+/// message.
+fn flatten<T>(r: Result<Result<T, Error>, String>) -> Result<T, (FailureKind, String)> {
+    match r {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err((FailureKind::Error, e.to_string())),
+        Err(message) => Err((FailureKind::Panic, message)),
+    }
+}
+
+fn faulted(t: &BatchTrial<'_>, kind: FailureKind, message: String) -> Trial {
+    Trial::faulted(t.index, t.seed, t.placement, kind, message)
+}
+
+fn finish(episode: Episode<'_>, t: &BatchTrial<'_>, end: Ending) -> Trial {
+    episode.finish(t.index, t.seed, t.placement, end)
+}
+
+/// Ends the episodes whose end is due at this control instant.
+fn end_due<C>(
+    slots: &mut Vec<Slot<'_, '_, C>>,
+    trials: &[BatchTrial<'_>],
+    done: &mut [Option<Trial>],
+) {
+    let mut running = Vec::with_capacity(slots.len());
+    for mut slot in slots.drain(..) {
+        let t = &trials[slot.at];
+        match catch_panic(|| slot.episode.due_end()) {
+            Ok(None) => running.push(slot),
+            Ok(Some(end)) => done[slot.at] = Some(finish(slot.episode, t, end)),
+            Err(message) => done[slot.at] = Some(faulted(t, FailureKind::Panic, message)),
+        }
+    }
+    *slots = running;
+}
+
+/// Renders the task cameras of the episodes that look or record, and the bird's-eye
+/// cameras of those that record, as tiles: the episodes split into one contiguous group
+/// per renderer, the groups rendered in parallel. A failed render ends the episodes of
+/// its group.
+fn render<C>(
+    slots: &mut Vec<Slot<'_, '_, C>>,
+    renderers: &mut [Renderer],
+    trials: &[BatchTrial<'_>],
+    done: &mut [Option<Trial>],
+) {
+    let looking: Vec<usize> = (0..slots.len())
+        .filter(|&k| slots[k].episode.renders())
+        .collect();
+    let per = looking.len().div_ceil(renderers.len().max(1)).max(1);
+    let chunks: Vec<&[usize]> = looking.chunks(per).collect();
+    let rendered: Vec<Result<Vec<Views>, Error>> = {
+        let groups: Vec<Vec<Request<'_>>> = chunks
+            .iter()
+            .map(|ks| ks.iter().map(|&k| Request::of(&slots[k].episode)).collect())
+            .collect();
+        groups
+            .par_iter()
+            .zip(renderers.par_iter_mut())
+            .map(|(group, renderer)| render_group(group, renderer))
+            .collect()
+    };
+    let mut failed = vec![false; slots.len()];
+    for (ks, result) in chunks.iter().zip(rendered) {
+        match result {
+            Ok(views) => {
+                for (&k, v) in ks.iter().zip(views) {
+                    slots[k].views = v;
+                }
+            }
+            Err(e) => {
+                for &k in *ks {
+                    failed[k] = true;
+                    let at = slots[k].at;
+                    done[at] = Some(faulted(&trials[at], FailureKind::Error, e.to_string()));
+                }
+            }
+        }
+    }
+    let mut keep = failed.into_iter().map(|f| !f);
+    slots.retain(|_| keep.next().unwrap_or(true));
+}
+
+/// What one episode asks to be rendered at a control instant.
+struct Request<'e> {
+    world: &'e World,
+    camera: &'e Camera,
+    birdseye: Option<&'e Camera>,
+}
+
+impl<'e> Request<'e> {
+    fn of(episode: &'e Episode<'_>) -> Self {
+        let (world, camera, birdseye) = episode.cameras();
+        Self {
+            world,
+            camera,
+            birdseye,
+        }
+    }
+}
+
+/// One renderer's group: the task cameras as tiles, then the bird's-eye cameras of the
+/// recording episodes as tiles; the views in the group's order.
+fn render_group(group: &[Request<'_>], renderer: &mut Renderer) -> Result<Vec<Views>, Error> {
+    let task: Vec<_> = group.iter().map(|r| (r.world, r.camera)).collect();
+    let birdseye: Vec<_> = group
+        .iter()
+        .filter_map(|r| r.birdseye.map(|c| (r.world, c)))
+        .collect();
+    let mut task_frames = tiles(renderer, &task)?.into_iter();
+    let mut bird_frames = tiles(renderer, &birdseye)?.into_iter();
+    Ok(group
+        .iter()
+        .map(|r| Views {
+            task: task_frames.next(),
+            birdseye: r.birdseye.and_then(|_| bird_frames.next()),
+        })
+        .collect())
+}
+
+/// The frames of `views`, in order: one tiled render per image size (the cameras of one
+/// task and controller share theirs).
+fn tiles(renderer: &mut Renderer, views: &[(&World, &Camera)]) -> Result<Vec<Frame>, Error> {
+    let size = |i: usize| (views[i].1.width, views[i].1.height);
+    let mut sizes: Vec<(u32, u32)> = (0..views.len()).map(size).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    let mut frames: Vec<Option<Frame>> = views.iter().map(|_| None).collect();
+    for wh in sizes {
+        let group: Vec<usize> = (0..views.len()).filter(|&i| size(i) == wh).collect();
+        let of_size: Vec<_> = group.iter().map(|&i| views[i]).collect();
+        for (&i, frame) in group.iter().zip(renderer.render_tiles(&of_size)?) {
+            frames[i] = Some(frame);
+        }
+    }
+    Ok(frames.into_iter().flatten().collect())
+}
