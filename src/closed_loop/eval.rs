@@ -7,7 +7,7 @@ use super::controller::CommandReplay;
 use super::interpolation::Interpolation;
 use super::metrics::{jerk_sum, mean_std, pca, rms_jerk};
 use super::rollout::{
-    BatchTrial, GripperInput, RolloutOptions, Trial, guarded, rollout, rollout_batch,
+    BatchTrial, GripperInput, RolloutOptions, Trial, guarded, model_workers, rollout, rollout_batch,
 };
 use crate::Error;
 use crate::json::{f64_or_nan, vec_f64_or_nan};
@@ -292,13 +292,8 @@ fn batched_trials(
     specs: &[BatchTrial<'_>],
     width: usize,
 ) -> Result<Vec<Trial>, Error> {
-    let device = dpl_model::burn::prelude::Device::default();
-    let mut policies = (0..width)
-        .map(|_| Policy::from_checkpoint(ckpt, &device))
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut renderers = (0..setup.pool.current_num_threads().min(width))
-        .map(|_| Renderer::new(RendererConfig::default()))
-        .collect::<Result<Vec<_>, _>>()?;
+    let (mut policies, mut renderers) =
+        model_workers(ckpt, width, setup.pool.current_num_threads())?;
     setup.pool.install(|| {
         let mut trials = Vec::with_capacity(specs.len());
         for batch in specs.chunks(width) {

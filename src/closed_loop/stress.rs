@@ -5,7 +5,9 @@
 //! blow-up, NaN, IK failure) ends only its own episode. The report lists the seeds of
 //! every failure so that each one can be replayed exactly ([`replay`]).
 
-use super::rollout::{BatchTrial, RolloutOptions, Trial, guarded, rollout, rollout_batch};
+use super::rollout::{
+    BatchTrial, RolloutOptions, Trial, guarded, model_workers, rollout, rollout_batch,
+};
 use crate::Error;
 use crate::parallel::{catch_panic, thread_pool};
 use crate::run::check_task;
@@ -387,13 +389,7 @@ fn model_results(
     let stopped = || options.stop.is_some_and(|s| s.load(Ordering::Relaxed));
     let threads = pool.current_num_threads().max(1);
     let width = (BATCH_PER_THREAD * threads).min(specs.len()).max(1);
-    let device = dpl_model::burn::prelude::Device::default();
-    let mut policies = (0..width)
-        .map(|_| Policy::from_checkpoint(ckpt, &device))
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut renderers = (0..threads.min(width))
-        .map(|_| Renderer::new(RendererConfig::default()))
-        .collect::<Result<Vec<_>, _>>()?;
+    let (mut policies, mut renderers) = model_workers(ckpt, width, threads)?;
     let mut results = Vec::with_capacity(specs.len());
     pool.install(|| {
         for (b, batch) in specs.chunks(width).enumerate() {

@@ -13,8 +13,9 @@ use super::trial::{RolloutOptions, Trial};
 use crate::Error;
 use crate::closed_loop::controller::Controller;
 use crate::parallel::catch_panic;
+use dpl_model::{Checkpoint, Policy};
 use dpl_sim::World;
-use dpl_sim::render::{Camera, Frame, Renderer};
+use dpl_sim::render::{Camera, Frame, Renderer, RendererConfig};
 use dpl_tasks::{FailureKind, Placement, Task};
 use rayon::prelude::*;
 
@@ -30,6 +31,23 @@ pub struct BatchTrial<'p> {
     pub placement: &'p Placement,
     /// The rollout's options.
     pub options: RolloutOptions,
+}
+
+/// What a batch of `width` trials of a model needs on a pool of `threads`: a policy per
+/// trial and a renderer per thread (at most one per trial).
+pub fn model_workers(
+    ckpt: &Checkpoint,
+    width: usize,
+    threads: usize,
+) -> Result<(Vec<Policy>, Vec<Renderer>), Error> {
+    let device = dpl_model::burn::prelude::Device::default();
+    let policies = (0..width)
+        .map(|_| Policy::from_checkpoint(ckpt, &device))
+        .collect::<Result<Vec<_>, _>>()?;
+    let renderers = (0..threads.clamp(1, width.max(1)))
+        .map(|_| Renderer::new(RendererConfig::default()))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((policies, renderers))
 }
 
 /// A running episode of the batch with its controller.

@@ -31,7 +31,7 @@ mod batch;
 mod episode;
 mod trial;
 
-pub use batch::{BatchTrial, rollout_batch};
+pub use batch::{BatchTrial, model_workers, rollout_batch};
 pub use episode::{GRIPPER_CLOSE, GRIPPER_OPEN};
 pub use trial::{GripperInput, RolloutOptions, Trial};
 
