@@ -60,6 +60,15 @@ impl Machine {
     }
 }
 
+/// This machine's host name (the kernel's), or `localhost` where none can be read.
+pub fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .ok()
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "localhost".into())
+}
+
 /// The model name and the kernel-relevant flags of the first processor in a
 /// `/proc/cpuinfo` text.
 fn parse_cpuinfo(text: &str) -> (String, Vec<String>) {

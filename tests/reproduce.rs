@@ -7,7 +7,7 @@
 #![allow(clippy::unwrap_used)]
 
 use dpl_model::Variant;
-use dpl_testbed::pipeline::reproduce::{Profile, ReproduceOptions, reproduce};
+use dpl_testbed::pipeline::reproduce::{Launcher, Profile, ReproduceOptions, reproduce};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
@@ -30,8 +30,12 @@ fn run_tasks(out: &Path, train_jobs: usize, tasks: &[&str], models: &[Variant]) 
         tasks: tasks.iter().map(ToString::to_string).collect(),
         models: models.to_vec(),
         seeds: 1,
+        demos: vec![],
+        image_sizes: vec![],
         out: out.to_path_buf(),
-        train_jobs,
+        launcher: Launcher::Local {
+            workers: train_jobs,
+        },
         log: Box::new(move |line: &str| sink.lock().unwrap().push(line.to_string())),
     })
     .unwrap();
@@ -229,8 +233,10 @@ fn refuse_other_settings(a: &Path) {
         tasks: vec![],
         models: MODELS.to_vec(),
         seeds: 1,
+        demos: vec![],
+        image_sizes: vec![],
         out: a.to_path_buf(),
-        train_jobs: 1,
+        launcher: Launcher::Local { workers: 1 },
         log: Box::new(|_: &str| {}),
     })
     .unwrap_err();
@@ -259,8 +265,10 @@ fn bad_choices_and_other_protocols_are_refused() {
             tasks: tasks.iter().map(ToString::to_string).collect(),
             models: models.to_vec(),
             seeds,
+            demos: vec![],
+            image_sizes: vec![],
             out: out.to_path_buf(),
-            train_jobs: 1,
+            launcher: Launcher::Local { workers: 1 },
             log: Box::new(|_: &str| {}),
         })
         .unwrap_err()
@@ -336,4 +344,240 @@ fn tasks_sharing_the_workers_do_not_change_each_others_runs() {
     for (file, (a, b)) in files.iter().zip(shared.iter().zip(read(&out))) {
         assert!(*a == b, "{file} differs when door runs alone");
     }
+}
+
+/// The plan's jobs run one at a time by hand (`--launcher plan`, then `--job ID` in the
+/// plan's order, as a cluster's array elements would) give the local launcher's trials and
+/// selections (its run of a sweep over the demonstrations included); a job run before the one it waits for names that one; a job id outside the
+/// plan, a plan of another profile and a directory without a plan are refused.
+#[test]
+fn jobs_run_one_by_one_give_the_local_launchers_results() {
+    use dpl_testbed::pipeline::reproduce::run_job;
+    let tmp = tempfile::tempdir().unwrap();
+    let (hand, local) = (tmp.path().join("hand"), tmp.path().join("local"));
+    let models = [Variant::Single];
+    let planned = reproduce(&ReproduceOptions {
+        profile: Profile::Smoke,
+        tasks: vec![],
+        models: models.to_vec(),
+        seeds: 1,
+        demos: vec![],
+        image_sizes: vec![],
+        out: hand.clone(),
+        launcher: Launcher::Plan,
+        log: Box::new(|_: &str| {}),
+    })
+    .unwrap();
+    assert!(planned.contains("plan of 5 jobs"), "{planned}");
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(hand.join("plan.json")).unwrap()).unwrap();
+    let ids: Vec<&str> = plan["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        ids,
+        ["demos/0", "train/0", "select/0", "eval/0", "report/0"]
+    );
+    let quiet = |_: &str| {};
+    refuse_jobs_out_of_place(&hand, tmp.path());
+    for id in ids {
+        run_job(&hand, id, None, &quiet).unwrap();
+    }
+    assert!(hand.join("report.md").is_file());
+    // The local launcher, sweeping the demonstrations over the profile's 6 and 12: the
+    // profile's point is the unswept run, byte for byte.
+    reproduce(&ReproduceOptions {
+        profile: Profile::Smoke,
+        tasks: vec![],
+        models: models.to_vec(),
+        seeds: 1,
+        demos: vec![6, 12],
+        image_sizes: vec![],
+        out: local.clone(),
+        launcher: Launcher::Local { workers: 2 },
+        log: Box::new(|_: &str| {}),
+    })
+    .unwrap();
+    for file in [
+        "eval/drawer_i_seed0.csv",
+        "runs/drawer/i/seed0/selection.json",
+    ] {
+        assert!(
+            std::fs::read(hand.join(file)).unwrap() == std::fs::read(local.join(file)).unwrap(),
+            "{file} differs between jobs run by hand and the local launcher"
+        );
+    }
+    check_sweep(&local);
+    // A finished job does nothing when run again, and writes no new record.
+    let record = hand.join("jobs/train/drawer-i-seed0.json");
+    let before = std::fs::read(&record).unwrap();
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    let sink = Arc::clone(&lines);
+    run_job(&hand, "train/0", None, &move |l: &str| {
+        sink.lock().unwrap().push(l.to_string())
+    })
+    .unwrap();
+    assert!(
+        lines
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("train: done"))
+    );
+    assert_eq!(std::fs::read(&record).unwrap(), before);
+}
+
+/// `--launcher k8s` writes manifests only: every one parses as YAML with the fields
+/// Kubernetes requires, each stage is an Indexed Job of as many completions as the plan
+/// has jobs in it whose pod of index i runs job i, and the training pods ask for the GPUs.
+#[test]
+fn kubernetes_manifests_parse_and_map_completion_indices_to_jobs() {
+    use dpl_testbed::pipeline::reproduce::k8s::K8sOptions;
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("k8s");
+    let launch = |options: K8sOptions| {
+        reproduce(&ReproduceOptions {
+            profile: Profile::Smoke,
+            tasks: vec!["drawer".into(), "door".into()],
+            models: MODELS.to_vec(),
+            seeds: 2,
+            demos: vec![],
+            image_sizes: vec![],
+            out: out.clone(),
+            launcher: Launcher::Kubernetes(options),
+            log: Box::new(|_: &str| {}),
+        })
+    };
+    let bad = launch(K8sOptions {
+        node_selector: vec!["gpu".into()],
+        ..K8sOptions::default()
+    });
+    assert!(
+        bad.unwrap_err()
+            .to_string()
+            .contains("`gpu` is not key=value")
+    );
+    let summary = launch(K8sOptions {
+        gpus: 1,
+        node_selector: vec!["pool=gpu".into()],
+        ..K8sOptions::default()
+    })
+    .unwrap();
+    assert!(summary.contains("apply.sh"), "{summary}");
+    let read = |name: &str| -> serde_json::Value {
+        let text = std::fs::read_to_string(out.join("k8s").join(name)).unwrap();
+        serde_yaml::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}\n{text}"))
+    };
+    let claim = read("00-pvc.yaml");
+    assert_eq!(claim["kind"], "PersistentVolumeClaim");
+    assert_eq!(claim["spec"]["accessModes"][0], "ReadWriteMany");
+    assert_eq!(claim["metadata"]["name"], "dpl-out");
+    // 2 tasks × 2 models × 2 seeds = 8 runs.
+    let stages = [
+        ("02-demos.yaml", "demos", 2),
+        ("03-train.yaml", "train", 8),
+        ("04-select.yaml", "select", 8),
+        ("05-eval.yaml", "eval", 8),
+        ("06-report.yaml", "report", 1),
+    ];
+    for (file, stage, jobs) in stages {
+        let job = read(file);
+        assert_eq!(
+            (job["apiVersion"].as_str(), job["kind"].as_str()),
+            (Some("batch/v1"), Some("Job")),
+            "{file}"
+        );
+        assert_eq!(job["metadata"]["name"], format!("dpl-{stage}"));
+        let spec = &job["spec"];
+        assert_eq!(spec["completionMode"], "Indexed", "{file}");
+        assert_eq!(spec["completions"], jobs, "{file}");
+        let pod = &spec["template"]["spec"];
+        assert_eq!(pod["restartPolicy"], "Never");
+        assert_eq!(pod["nodeSelector"]["pool"], "gpu");
+        assert_eq!(
+            pod["volumes"][0]["persistentVolumeClaim"]["claimName"],
+            "dpl-out"
+        );
+        let container = &pod["containers"][0];
+        assert_eq!(container["image"], "dpl-testbed:latest");
+        assert_eq!(container["volumeMounts"][0]["mountPath"], "/data");
+        let command = container["command"][2].as_str().unwrap();
+        assert_eq!(
+            command,
+            format!("exec dpl reproduce --out /data --job {stage}/\"$JOB_COMPLETION_INDEX\"")
+        );
+        let gpus = &container["resources"]["limits"]["nvidia.com/gpu"];
+        assert_eq!(gpus.as_u64(), (stage == "train").then_some(1), "{file}");
+    }
+    // The plan's job i of each stage is what the pod of index i runs.
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
+    let train3 = plan["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|j| j["id"] == "train/3")
+        .unwrap();
+    assert_eq!(train3["name"], "drawer/iii/seed1");
+    let planner = read("01-plan.yaml");
+    let command = planner["spec"]["template"]["spec"]["containers"][0]["command"][2]
+        .as_str()
+        .unwrap();
+    assert!(
+        command.contains(
+            "--profile smoke --tasks drawer,door --models i,iii --seeds 2 --demos 6 --image-size 16 --launcher plan"
+        ),
+        "{command}"
+    );
+}
+
+/// A job before the one it waits for names that one; an id outside the plan, another
+/// profile and a directory without a plan are refused.
+fn refuse_jobs_out_of_place(hand: &Path, tmp: &Path) {
+    use dpl_testbed::pipeline::reproduce::run_job;
+    let quiet = |_: &str| {};
+    let early = run_job(hand, "select/0", None, &quiet)
+        .unwrap_err()
+        .to_string();
+    assert!(early.contains("--job train/0"), "{early}");
+    let outside = run_job(hand, "train/1", None, &quiet)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        outside.contains("`train/1` is not a job") && outside.contains("train/0"),
+        "{outside}"
+    );
+    let other = run_job(hand, "train/0", Some(Profile::Quick), &quiet)
+        .unwrap_err()
+        .to_string();
+    assert!(other.contains("smoke profile, not quick"), "{other}");
+    let none = run_job(&tmp.join("nothing"), "train/0", None, &quiet).unwrap_err();
+    assert!(none.to_string().contains("holds no plan.json"), "{none}");
+}
+
+/// The sweep's report table, its second point's data and trials, and every point in
+/// results.json.
+fn check_sweep(local: &Path) {
+    let report = std::fs::read_to_string(local.join("report.md")).unwrap();
+    let table = "| drawer | 6 demos | 12 demos |";
+    assert!(
+        report.contains("## Success against the number of demonstrations")
+            && report.contains(table),
+        "{report}"
+    );
+    assert!(local.join("data/drawer-d12/manifest.json").is_file());
+    assert!(local.join("eval/drawer-d12_i_seed0.csv").is_file());
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(local.join("results.json")).unwrap())
+            .unwrap();
+    let demos: Vec<u64> = results["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["demos"].as_u64().unwrap())
+        .collect();
+    assert_eq!(demos, [6, 12]);
 }

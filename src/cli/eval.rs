@@ -1,10 +1,9 @@
-//! `dpl eval` and `dpl reproduce`.
+//! `dpl eval`.
 
 use clap::Args;
 use dpl_testbed::closed_loop::eval::{Batching, EvalOptions, EvalReport, evaluate, trials_csv};
 use dpl_testbed::closed_loop::interpolation::Interpolation;
 use dpl_testbed::closed_loop::rollout::GripperInput;
-use dpl_testbed::pipeline::reproduce::{Profile, ReproduceOptions, reproduce};
 use dpl_testbed::run::files::{create_dir, refuse_existing, refuse_nonempty_dir, write_new};
 use dpl_testbed::run::{load_run, run_checkpoint};
 use std::path::PathBuf;
@@ -67,34 +66,6 @@ pub struct EvalArgs {
     /// Replace existing output files (and write into output directories that hold files).
     #[arg(long)]
     force: bool,
-}
-
-/// Run the whole pipeline (demos → train → eval) for tasks × models × seeds.
-#[derive(Debug, Args)]
-pub struct ReproduceArgs {
-    /// quick (a 2-core CPU machine, minutes), standard (three seeds at 64 px, hours),
-    /// paper (Table I and the paper's training length) or smoke (seconds, for tests of the
-    /// pipeline).
-    #[arg(long, value_enum, default_value_t = Profile::Quick)]
-    profile: Profile,
-    /// Tasks, comma-separated (default: picking, drawer and door; drawer for smoke).
-    #[arg(long, value_delimiter = ',')]
-    tasks: Vec<String>,
-    /// Models, comma-separated.
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "i,ii,iii")]
-    models: Vec<dpl_model::Variant>,
-    /// Training seeds per task × model (default: 3 for standard, else 1).
-    #[arg(long)]
-    seeds: Option<usize>,
-    /// Output directory (reused: finished stages are skipped).
-    #[arg(long)]
-    out: PathBuf,
-    /// Workers, each with its own thread pool, each taking a training before an
-    /// evaluation; the jobs of all tasks share them (3: a 32-px training keeps ~1.6 of two
-    /// cores busy, so three train side by side; evaluations begin when no training is left
-    /// to start).
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..))]
-    train_jobs: u16,
 }
 
 /// Prints the aggregate table of a report.
@@ -208,21 +179,6 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.csv {
         write_new(path, trials_csv(&report).as_bytes(), args.force)?;
     }
-    Ok(())
-}
-
-/// Runs `dpl reproduce`.
-pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<()> {
-    let summary = reproduce(&ReproduceOptions {
-        profile: args.profile,
-        tasks: args.tasks,
-        models: args.models,
-        seeds: args.seeds.unwrap_or(args.profile.default_seeds()),
-        out: args.out,
-        train_jobs: args.train_jobs.into(),
-        log: Box::new(|line: &str| println!("{line}")),
-    })?;
-    println!("{summary}");
     Ok(())
 }
 

@@ -5,6 +5,7 @@ mod bench;
 mod demos;
 mod eval;
 mod render;
+mod reproduce;
 mod robot;
 mod select;
 mod stress;
@@ -40,8 +41,9 @@ enum Command {
     Select(select::SelectArgs),
     /// Evaluate a trained model in closed loop (success, jerk, attention rate, PCA).
     Eval(eval::EvalArgs),
-    /// The whole pipeline for tasks × models: demos → train → eval → report.md.
-    Reproduce(eval::ReproduceArgs),
+    /// The whole pipeline for tasks × models: demos → train → select → eval → report.md,
+    /// as a plan of jobs run locally, on Slurm or on Kubernetes.
+    Reproduce(reproduce::ReproduceArgs),
     /// Randomised-placement stress runs (`stress replay` replays one episode).
     Stress(stress::StressArgs),
     /// Benchmarks (speed figures; tests never time anything).
@@ -61,7 +63,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Predict(args) => train::run_predict(args),
         Command::Select(args) => select::run(args),
         Command::Eval(args) => eval::run_eval(args),
-        Command::Reproduce(args) => eval::run_reproduce(args),
+        Command::Reproduce(args) => reproduce::run(args),
         Command::Stress(args) => stress::run(args),
         Command::Bench { command } => bench::run(command),
     }

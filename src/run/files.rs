@@ -44,8 +44,24 @@ pub fn write_new(path: &Path, bytes: &[u8], force: bool) -> Result<(), Error> {
 }
 
 /// Writes `bytes` to `path`: a stage's own output, which it rewrites when it runs again.
+/// Atomically: the bytes go to a temporary file beside it, renamed over `path` once
+/// written, so a reader on a shared filesystem (another job of `dpl reproduce`, another
+/// machine) sees the old file or the new one, never part of one.
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), Error> {
-    std::fs::write(path, bytes).with_path(path)
+    let tmp = temporary_beside(path);
+    let written = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written.with_path(path)
+}
+
+/// A name beside `path` that no other process writing `path` uses:
+/// `.<name>.<host>.<pid>.tmp`.
+pub fn temporary_beside(path: &Path) -> std::path::PathBuf {
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    let host = crate::machine::hostname();
+    path.with_file_name(format!(".{name}.{host}.{}.tmp", std::process::id()))
 }
 
 /// Writes `value` as pretty JSON to `path` (a stage's own output).

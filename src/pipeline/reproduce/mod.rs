@@ -13,6 +13,9 @@
 //!                                        (shown inline in report.md)
 //! OUT/report.md, OUT/results.json
 //! OUT/reproduce.json                     the profile and settings the directory was begun with
+//! OUT/plan.json                          the jobs and their dependencies (crate::pipeline::reproduce::plan)
+//! OUT/jobs/<stage>/<name>.json           when each job ran and for how long
+//! OUT/logs/, OUT/slurm/, OUT/k8s/        a cluster launcher's logs, scripts, manifests
 //! ```
 //!
 //! With a profile that selects checkpoints (quick, paper), each run keeps a snapshot every
@@ -22,28 +25,54 @@
 //! A directory is resumed only with the settings it was begun with: another profile (or a
 //! profile whose settings changed since) is refused with [`Error::OutputMismatch`] before
 //! anything is written, since a finished stage would be reused under the new name.
-
 //!
-//! The stages live in [`profile`] (what a profile sets), `jobs` (training, selection and
-//! evaluation of a task's runs on parallel workers) and `report` (`report.md`).
+//! The stages are a [`plan`] of jobs (`DIR/plan.json`), each idempotent and runnable in
+//! any process that shares `DIR` ([`run_job`]); a [`Launcher`] runs them: this process's
+//! workers (`local`), Slurm job arrays ([`slurm`]), Kubernetes Indexed Jobs ([`k8s`]), or
+//! nobody (`plan`). What a profile sets is in [`profile`], the placement seeds in
+//! [`protocol`], the jobs' work in `jobs`, `report.md` in `report`, the jobs' times and
+//! critical path in [`timing`]. docs/clusters.md is the user's guide.
 
 mod jobs;
+pub mod k8s;
+mod local;
+pub mod plan;
 pub mod profile;
 pub mod protocol;
 mod report;
+pub mod slurm;
+pub mod timing;
 
 pub use profile::{Profile, ProfileSettings};
 pub use report::Cell;
 
 use crate::Error;
-use crate::machine::Machine;
-use crate::pipeline::datasets::generate_dataset;
-use crate::run::files::{create_dir, write_file, write_json};
+use crate::parallel::{catch_panic, thread_pool};
+use crate::run::files::{create_dir, write_json};
 use dpl_model::Variant;
-use dpl_sim::render::{Renderer, RendererConfig};
-use jobs::{Evaluated, Reused, TaskContext, TrainJob, run_jobs};
-use report::{ReportInput, render_report};
+use jobs::Pipeline;
+use plan::Plan;
 use std::path::{Path, PathBuf};
+
+/// Where the plan's jobs run.
+#[derive(Debug, Clone)]
+pub enum Launcher {
+    /// On this process's workers (at least 1), each with its own thread pool, each taking
+    /// the job of the earliest stage that is ready. One 32-px training does not keep two
+    /// cores busy (its recurrent part is sequential), so trainings side by side finish
+    /// sooner than one after another.
+    Local {
+        /// Workers.
+        workers: usize,
+    },
+    /// Nowhere: `plan.json` is written for jobs started by hand or by another launcher
+    /// (`dpl reproduce --out DIR --job ID`).
+    Plan,
+    /// One Slurm job array per stage ([`slurm`]).
+    Slurm(slurm::SlurmOptions),
+    /// Kubernetes manifests, one Indexed Job per stage ([`k8s`]).
+    Kubernetes(k8s::K8sOptions),
+}
 
 /// Options of [`reproduce`].
 pub struct ReproduceOptions {
@@ -55,13 +84,15 @@ pub struct ReproduceOptions {
     pub models: Vec<Variant>,
     /// Training seeds.
     pub seeds: usize,
+    /// Sweep axis: demonstrations per task (empty: the profile's), each point at equal
+    /// compute ([`ProfileSettings::at`]).
+    pub demos: Vec<usize>,
+    /// Sweep axis: image sides (empty: the profile's).
+    pub image_sizes: Vec<u32>,
     /// Output directory.
     pub out: PathBuf,
-    /// Workers (at least 1), each with its own thread pool, each taking a training before
-    /// an evaluation. One 32-px training does not keep two cores busy (its recurrent part
-    /// is sequential), so trainings side by side finish sooner than one after another, and
-    /// with fewer workers than runs the first models are evaluated while the last trains.
-    pub train_jobs: usize,
+    /// Where the jobs run.
+    pub launcher: Launcher,
     /// Progress lines (called from the workers' threads).
     pub log: Box<dyn Fn(&str) + Send + Sync>,
 }
@@ -73,8 +104,10 @@ impl std::fmt::Debug for ReproduceOptions {
             .field("tasks", &self.tasks)
             .field("models", &self.models)
             .field("seeds", &self.seeds)
+            .field("demos", &self.demos)
+            .field("image_sizes", &self.image_sizes)
             .field("out", &self.out)
-            .field("train_jobs", &self.train_jobs)
+            .field("launcher", &self.launcher)
             .finish_non_exhaustive()
     }
 }
@@ -148,9 +181,50 @@ fn check_choices(tasks: &[String], options: &ReproduceOptions) -> Result<(), Err
     Ok(())
 }
 
-/// Runs the pipeline; returns the report's path and a one-line summary.
+/// The sweep's points: every demonstration count × image side asked for (the profile's
+/// where an axis is not swept). Refuses repeated values, fewer than
+/// [`profile::MIN_DEMOS`] demonstrations and image sides outside 8 ..= 256.
+fn sweep_points(options: &ReproduceOptions) -> Result<Vec<profile::Condition>, Error> {
+    let own = options.profile.settings();
+    let demos = if options.demos.is_empty() {
+        vec![own.demos]
+    } else {
+        options.demos.clone()
+    };
+    let sizes = if options.image_sizes.is_empty() {
+        vec![own.image_size]
+    } else {
+        options.image_sizes.clone()
+    };
+    for (i, &n) in demos.iter().enumerate() {
+        if !(profile::MIN_DEMOS..=100_000).contains(&n) || demos[..i].contains(&n) {
+            return Err(Error::Run(format!(
+                "--demos {n}: each count must be {} to 100000 and named once",
+                profile::MIN_DEMOS
+            )));
+        }
+    }
+    for (i, &px) in sizes.iter().enumerate() {
+        if !(8..=256).contains(&px) || sizes[..i].contains(&px) {
+            return Err(Error::Run(format!(
+                "--image-size {px}: each side must be 8 to 256 px and named once"
+            )));
+        }
+    }
+    Ok(demos
+        .iter()
+        .flat_map(|&d| {
+            sizes.iter().map(move |&px| profile::Condition {
+                demos: d,
+                image_size: px,
+            })
+        })
+        .collect())
+}
+
+/// Plans the pipeline and launches it; returns a one-line summary (the report's path for
+/// the local launcher and for Slurm with `wait`).
 pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
-    let settings = options.profile.settings();
     let tasks = if options.tasks.is_empty() {
         options.profile.default_tasks()
     } else {
@@ -158,42 +232,59 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     };
     check_choices(&tasks, options)?;
     let out = &options.out;
-    claim_output(out, options.profile, &settings)?;
-    let reused = Reused::default();
-    for dir in ["figures", "eval"] {
-        create_dir(&out.join(dir))?;
+    let plan = Plan::sweep(
+        options.profile,
+        options.profile.settings(),
+        &tasks,
+        &options.models,
+        options.seeds,
+        &sweep_points(options)?,
+    );
+    if let Launcher::Slurm(s) = &options.launcher {
+        slurm::check_installed(s)?;
     }
+    claim_output(out, options.profile, &plan.settings)?;
+    plan.write(out)?;
+    match &options.launcher {
+        Launcher::Local { workers } => launch_local(&plan, options, *workers),
+        Launcher::Plan => Ok(format!(
+            "plan of {} jobs in {} ({}); run each with `dpl reproduce --out {} --job ID`",
+            plan.jobs.len(),
+            out.join(plan::PLAN_FILE).display(),
+            plan.summary(),
+            out.display()
+        )),
+        Launcher::Slurm(s) => slurm::launch(&plan, out, s, options.log.as_ref()),
+        Launcher::Kubernetes(k) => k8s::write(&plan, out, k),
+    }
+}
+
+/// Runs the plan on this process's workers, then writes the report.
+fn launch_local(plan: &Plan, options: &ReproduceOptions, workers: usize) -> Result<String, Error> {
     let started = std::time::Instant::now();
-    let cells = reproduce_tasks(options, &settings, &tasks, &reused)?;
+    let pipeline = Pipeline::new(plan, &options.out, options.log.as_ref());
+    let failures = local::run_local(&pipeline, workers)?;
+    if !failures.is_empty() {
+        let out = options.out.display();
+        let listed: Vec<String> = failures
+            .iter()
+            .map(|(id, e)| format!("{id}: {e} (rerun: `dpl reproduce --out {out} --job {id}`)"))
+            .collect();
+        return Err(Error::Run(format!(
+            "{} job(s) failed, the others finished: {}; running this command again resumes",
+            failures.len(),
+            listed.join("; ")
+        )));
+    }
+    let runs = plan.stage_len(plan::Stage::Train);
     let wall = format!(
         "Wall time {:.0} s{}.",
         started.elapsed().as_secs_f64(),
-        reused.describe(
-            tasks.len(),
-            cells.len() * options.seeds,
-            settings.select_every > 0
-        )
+        pipeline
+            .reused
+            .describe(plan.tasks.len(), runs, plan.settings.select_every > 0)
     );
-    let machine = Machine::current();
-    let report = render_report(&ReportInput {
-        machine: &machine,
-        profile: options.profile,
-        models: &options.models,
-        seeds: options.seeds,
-        settings: &settings,
-        tasks: &tasks,
-        cells: &cells,
-        wall: &wall,
-    });
-    let path = out.join("report.md");
-    write_file(&path, report.as_bytes())?;
-    let json = serde_json::json!({
-        "profile": options.profile.name(),
-        "settings": settings,
-        "machine": machine,
-        "cells": cells,
-    });
-    write_json(&out.join("results.json"), &json)?;
+    let path = pipeline.report(Some(&wall))?;
     Ok(format!(
         "report in {} ({:.0} s)",
         path.display(),
@@ -201,126 +292,41 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     ))
 }
 
-/// The demonstrations of `task`, generated unless an earlier invocation wrote them;
-/// returns their directory.
-fn task_dataset(
-    options: &ReproduceOptions,
-    settings: &ProfileSettings,
-    task: &dyn dpl_tasks::Task,
-    reused: &Reused,
-) -> Result<PathBuf, Error> {
-    let (name, log) = (task.name(), &options.log);
-    let data = options.out.join("data").join(name);
-    if data.join("manifest.json").exists() {
-        log(&format!("[{name}] demos: done ({})", data.display()));
-        Reused::count(&reused.datasets);
-        return Ok(data);
+/// Runs one job of the plan in `out` (`dpl reproduce --out DIR --job ID`), in this
+/// process: what a Slurm array element or a Kubernetes pod runs. `profile`, when given,
+/// must be the plan's. A directory whose stamp is not its plan's is refused.
+pub fn run_job(
+    out: &Path,
+    id: &str,
+    profile: Option<Profile>,
+    log: &(dyn Fn(&str) + Send + Sync),
+) -> Result<String, Error> {
+    let plan = Plan::read(out)?.ok_or_else(|| {
+        Error::Run(format!(
+            "{} holds no {}: plan it first with `dpl reproduce --out {} --launcher plan` (or any launcher)",
+            out.display(),
+            plan::PLAN_FILE,
+            out.display()
+        ))
+    })?;
+    if let Some(p) = profile.filter(|&p| p != plan.profile) {
+        return Err(Error::Run(format!(
+            "{} is planned with the {} profile, not {}",
+            out.join(plan::PLAN_FILE).display(),
+            plan.profile.name(),
+            p.name()
+        )));
     }
-    log(&format!("[{name}] demos: generating {}", settings.demos));
-    let mut renderer = Renderer::new(RendererConfig::default())?;
-    let (n, size) = (settings.demos, settings.image_size);
-    generate_dataset(task, n, 0, size, &mut renderer, &data, false, |_| {})?;
-    Ok(data)
-}
-
-/// The training runs of task number `index`: every model × seed, in model order, then seed
-/// order.
-fn task_jobs(options: &ReproduceOptions, index: usize, task: &str) -> Vec<TrainJob> {
-    options
-        .models
-        .iter()
-        .flat_map(|&variant| (0..options.seeds).map(move |seed| (variant, seed)))
-        .map(|(variant, seed)| TrainJob {
-            task: index,
-            run: options
-                .out
-                .join("runs")
-                .join(task)
-                .join(variant.name())
-                .join(format!("seed{seed}")),
-            tag: format!("[{task} ({}) seed {seed}]", variant.name()),
-            variant,
-            seed,
-        })
-        .collect()
-}
-
-/// Every task's demonstrations, then every task × model × seed trained, selected and
-/// evaluated on one pool of workers: the table cells, task by task in `tasks` order.
-fn reproduce_tasks(
-    options: &ReproduceOptions,
-    settings: &ProfileSettings,
-    tasks: &[String],
-    reused: &Reused,
-) -> Result<Vec<Cell>, Error> {
-    let mut contexts = Vec::new();
-    let mut jobs = Vec::new();
-    for (index, task_name) in tasks.iter().enumerate() {
-        let task = dpl_tasks::task(task_name)?;
-        let data = task_dataset(options, settings, task.as_ref(), reused)?;
-        jobs.extend(task_jobs(options, index, task.name()));
-        contexts.push(TaskContext {
-            task: task.name(),
-            data,
-            figures: options.out.join("figures"),
-            eval_dir: options.out.join("eval"),
-            settings: *settings,
-            log: options.log.as_ref(),
-            reused,
-            references: Default::default(),
-        });
-    }
-    let mut reports = run_jobs(&jobs, &contexts, options.train_jobs)?.into_iter();
-    // Jobs are in task order, then model order, then seed order.
-    Ok(contexts
-        .iter()
-        .flat_map(|ctx| {
-            options
-                .models
-                .iter()
-                .map(move |&variant| (ctx.task, variant))
-        })
-        .map(|(task, variant)| {
-            let runs: Vec<Evaluated> = reports.by_ref().take(options.seeds).collect();
-            cell_of(task, variant, settings.epochs, runs)
-        })
-        .collect())
-}
-
-/// The table cell of a task × model from its runs' evaluations (in seed order).
-fn cell_of(task: &str, variant: Variant, epochs: usize, runs: Vec<Evaluated>) -> Cell {
-    let mut cell = Cell {
-        task: task.into(),
-        model: variant.name().into(),
-        success: vec![],
-        successes: vec![],
-        trials: vec![],
-        jerk: vec![],
-        rms_jerk: vec![],
-        attention: vec![],
-        demo_jerk: vec![],
-        replay_success: vec![],
-        replay_jerk: vec![],
-        demo_rms_jerk: vec![],
-        replay_rms_jerk: vec![],
-        epochs,
-        evaluated_epoch: vec![],
-        selections: vec![],
-    };
-    for Evaluated { report, selection } in runs {
-        cell.success.push(100.0 * report.success_rate);
-        cell.successes.push(report.successes);
-        cell.trials.push(report.trial_count);
-        cell.jerk.push(report.jerk.mean);
-        cell.rms_jerk.push(report.rms_jerk.mean);
-        cell.demo_rms_jerk.push(report.demo_rms_jerk.mean);
-        cell.replay_rms_jerk.push(report.replay.rms_jerk.mean);
-        cell.attention.push(report.attention_rate.mean);
-        cell.demo_jerk.push(report.demo_jerk.mean);
-        cell.replay_success.push(100.0 * report.replay.success_rate);
-        cell.replay_jerk.push(report.replay.jerk.mean);
-        cell.evaluated_epoch.push(report.epochs);
-        cell.selections.extend(selection);
-    }
-    cell
+    claim_output(out, plan.profile, &plan.settings)?;
+    let job = plan.job(id)?;
+    let pipeline = Pipeline::new(&plan, out, log);
+    let pool = thread_pool(None)?;
+    let started = std::time::Instant::now();
+    catch_panic(|| pool.install(|| pipeline.run(job)))
+        .unwrap_or_else(|_| Err(Error::Run(format!("{id} panicked"))))?;
+    Ok(format!(
+        "{id} ({}) done ({:.0} s)",
+        job.name,
+        started.elapsed().as_secs_f64()
+    ))
 }

@@ -7,7 +7,8 @@ use dpl_model::LrSchedule;
 use serde::{Deserialize, Serialize};
 
 /// How big a reproduction is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Profile {
     /// For a 2-core CPU machine: 32×32 images, 50 epochs, the checkpoint of epochs 35, 40,
     /// 45 or 50 chosen by 8 closed-loop trials, 36 trials per task × model (about 8 minutes
@@ -140,5 +141,126 @@ impl Profile {
     /// The profile's name as written in `reproduce.json` and `results.json`.
     pub fn name(self) -> String {
         format!("{self:?}").to_lowercase()
+    }
+}
+
+/// A point of the sweep axes besides tasks, models and seeds: how many demonstrations per
+/// task, at which image side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Condition {
+    /// Demonstrations per task.
+    pub demos: usize,
+    /// Image side (px).
+    pub image_size: u32,
+}
+
+/// The fewest demonstrations of a sweep: the five teaching positions and one validation
+/// position.
+pub const MIN_DEMOS: usize = 6;
+
+/// How many of `n` demonstrations are trained on: the first round holds the five teaching
+/// and the four validation positions, later rounds teaching positions only
+/// (`dpl_tasks::demos::demo_placements`).
+pub fn training_demos(n: usize) -> usize {
+    n - n.saturating_sub(5).min(4)
+}
+
+impl ProfileSettings {
+    /// The profile's own point of the sweep axes.
+    pub fn condition(&self) -> Condition {
+        Condition {
+            demos: self.demos,
+            image_size: self.image_size,
+        }
+    }
+
+    /// These settings at `c`, **at equal compute**: the epochs (and the snapshot schedule
+    /// of the checkpoint selection) scale with the training demonstrations, so every point
+    /// trains on as many sequences as the profile does. Epochs are rounded, and kept to
+    /// at least two selection candidates (two epochs, the first candidate an epoch before
+    /// the last) where the profile selects. The image side changes nothing else.
+    pub fn at(&self, c: Condition) -> Self {
+        let ratio = training_demos(self.demos) as f64 / training_demos(c.demos) as f64;
+        let scaled = |v: usize| ((v as f64 * ratio).round() as usize).max(1);
+        let mut s = Self {
+            demos: c.demos,
+            image_size: c.image_size,
+            epochs: scaled(self.epochs),
+            ..*self
+        };
+        if self.select_every > 0 {
+            s.epochs = s.epochs.max(2);
+            s.select_every = scaled(self.select_every).min(s.epochs - 1);
+            s.select_from = scaled(self.select_from).clamp(1, s.epochs - s.select_every);
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sweep_point_trains_on_as_many_sequences_as_the_profile() {
+        let quick = Profile::Quick.settings();
+        assert_eq!(quick.at(quick.condition()), quick);
+        // 24 demonstrations train on 20, 96 on 92, 384 on 380: 50 epochs × 20 = 1,000
+        // sequences become 10.9 and 2.6 epochs, rounded.
+        let (d96, d384) = (
+            quick.at(Condition {
+                demos: 96,
+                image_size: 32,
+            }),
+            quick.at(Condition {
+                demos: 384,
+                image_size: 32,
+            }),
+        );
+        assert_eq!((d96.epochs, d96.select_every, d96.select_from), (11, 1, 8));
+        assert_eq!(
+            (d384.epochs, d384.select_every, d384.select_from),
+            (3, 1, 2)
+        );
+        // Fewer demonstrations train longer; the image side alone changes nothing else.
+        let d12 = quick.at(Condition {
+            demos: 12,
+            image_size: 32,
+        });
+        assert_eq!(
+            (d12.epochs, d12.select_every, d12.select_from),
+            (125, 13, 88)
+        );
+        let px64 = quick.at(Condition {
+            demos: 24,
+            image_size: 64,
+        });
+        assert_eq!(
+            px64,
+            ProfileSettings {
+                image_size: 64,
+                ..quick
+            }
+        );
+        // The smoke profile's 2 epochs stay 2 with two candidates.
+        let smoke = Profile::Smoke.settings();
+        let s12 = smoke.at(Condition {
+            demos: 12,
+            image_size: 16,
+        });
+        assert_eq!((s12.epochs, s12.select_every, s12.select_from), (2, 1, 1));
+    }
+
+    #[test]
+    fn the_training_demonstrations_are_the_demonstrators_train_split() {
+        let task = dpl_tasks::task("drawer").unwrap();
+        for n in [6, 7, 9, 10, 12, 24, 96] {
+            let placements = dpl_tasks::demos::demo_placements(task.as_ref(), n).unwrap();
+            let train = placements
+                .iter()
+                .filter(|p| p.split == dpl_tasks::Split::Train)
+                .count();
+            assert_eq!(training_demos(n), train, "{n} demonstrations");
+        }
     }
 }

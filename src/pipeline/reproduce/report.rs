@@ -4,6 +4,7 @@
 
 use super::profile::{Profile, ProfileSettings};
 use super::protocol::Family;
+use super::timing::Timing;
 use crate::closed_loop::metrics::{fisher_exact, mean_std, wilson_interval};
 use crate::machine::Machine;
 use crate::run::selection::Selection;
@@ -44,6 +45,13 @@ fn model_index(v: Variant) -> usize {
 pub struct Cell {
     /// Task.
     pub task: String,
+    /// Its data: the task's name, with `-d<demos>` / `-px<side>` at a sweep point other
+    /// than the profile's.
+    pub dataset: String,
+    /// Demonstrations trained on (of which the validation positions are held out).
+    pub demos: usize,
+    /// Image side (px).
+    pub image_size: u32,
     /// Model.
     pub model: String,
     /// Success rate per seed (%).
@@ -194,11 +202,16 @@ pub(super) struct ReportInput<'a> {
     pub seeds: usize,
     pub settings: &'a ProfileSettings,
     pub tasks: &'a [String],
+    /// The cells of Tables II–IV (the main sweep point's).
     pub cells: &'a [Cell],
+    /// Every cell, of every sweep point.
+    pub sweep: &'a [Cell],
     /// The wall-time sentence.
     pub wall: &'a str,
     /// What the results were measured on.
     pub machine: &'a Machine,
+    /// Where the jobs' time went.
+    pub jobs: &'a Timing,
 }
 
 /// The whole `report.md`.
@@ -209,9 +222,42 @@ pub(super) fn render_report(input: &ReportInput<'_>) -> String {
         write_table(&mut r, input, table);
     }
     comparisons(&mut r, input);
-    selections(&mut r, input.cells);
+    sweep_tables(&mut r, input);
+    selections(&mut r, input.sweep);
+    jobs(&mut r, input.jobs);
     figures(&mut r, input);
     r
+}
+
+/// Where the jobs' time went (their records in `jobs/`), and the critical path: the wall
+/// time with a node for every job.
+fn jobs(r: &mut String, t: &Timing) {
+    let _ = writeln!(
+        r,
+        "## Jobs
+"
+    );
+    let _ = writeln!(
+        r,
+        "From the jobs' records (`jobs/`, written by whichever launcher ran them; a job that found its work done writes none). Critical path: the longest chain of dependent jobs, {:.0} s ({}) — what a cluster with a node for every job would take; the work in all: {:.0} s.\n",
+        t.critical_path,
+        t.critical_jobs.join(" → "),
+        t.total
+    );
+    let _ = writeln!(r, "| stage | jobs | recorded | total [s] | longest [s] |");
+    let _ = writeln!(r, "|---|---|---|---|---|");
+    for s in &t.stages {
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} | {:.0} | {:.0} |",
+            s.stage.name(),
+            s.jobs,
+            s.recorded,
+            s.seconds,
+            s.longest
+        );
+    }
+    let _ = writeln!(r);
 }
 
 fn preamble(r: &mut String, input: &ReportInput<'_>) {
@@ -255,6 +301,60 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         "Measured on: {}. Results are bit-identical for the same seeds on the same CPU family only (AVX2 and AVX-512 matrix kernels round differently).\n",
         input.machine.describe()
     );
+}
+
+/// A sweep axis: its title, unit and value in a cell.
+type Axis = (&'static str, &'static str, fn(&Cell) -> usize);
+
+const AXES: [Axis; 2] = [
+    ("the number of demonstrations", "demos", |c| c.demos),
+    ("the image side", "px", |c| c.image_size as usize),
+];
+
+/// With a sweep, per axis that has several values: each task's success against it, at the
+/// main point's value of the other axis (every point in results.json).
+fn sweep_tables(r: &mut String, input: &ReportInput<'_>) {
+    let Some(main) = input.cells.first() else {
+        return;
+    };
+    for (i, (title, unit, value)) in AXES.iter().enumerate() {
+        let other = AXES[1 - i].2;
+        let at = |c: &&Cell| other(c) == other(main);
+        let mut values: Vec<usize> = input.sweep.iter().filter(at).map(value).collect();
+        values.sort_unstable();
+        values.dedup();
+        if values.len() < 2 {
+            continue;
+        }
+        let _ = writeln!(
+            r,
+            "## Success against {title}\n\nA sweep at equal compute: every point's runs train on as many sequences as the profile's (the epochs scale with the training demonstrations: `E ep`), with {} {} throughout. Success rate [%] at the test placements, as in Table II.\n",
+            other(main),
+            AXES[1 - i].1
+        );
+        for task in input.tasks {
+            let head: Vec<String> = values.iter().map(|v| format!("{v} {unit}")).collect();
+            let _ = writeln!(r, "| {task} | {} |", head.join(" | "));
+            let _ = writeln!(r, "|---|{}", "---|".repeat(values.len()));
+            for &m in input.models {
+                let row: Vec<String> = values
+                    .iter()
+                    .map(|&v| {
+                        input
+                            .sweep
+                            .iter()
+                            .filter(at)
+                            .find(|c| c.task == *task && c.model == m.name() && value(c) == v)
+                            .map_or("–".into(), |c| {
+                                format!("{} ({} ep)", Table::Success.ours(c), c.epochs)
+                            })
+                    })
+                    .collect();
+                let _ = writeln!(r, "| {} | {} |", model_label(m), row.join(" | "));
+            }
+            let _ = writeln!(r);
+        }
+    }
 }
 
 /// Per task, Fisher's exact test (two-sided, on the pooled successes of all seeds) of
@@ -384,7 +484,7 @@ fn selections(r: &mut String, cells: &[Cell]) {
             let _ = writeln!(
                 r,
                 "| {} | ({}) | {seed} | {} | {} |",
-                c.task,
+                c.dataset,
                 c.model,
                 candidates.join(" · "),
                 sel.best().epoch
@@ -402,7 +502,12 @@ fn figures(r: &mut String, input: &ReportInput<'_>) {
     );
     for task in input.tasks {
         for &m in input.models {
-            let stem = format!("{task}_{}_seed0", m.name());
+            let dataset = input
+                .cells
+                .iter()
+                .find(|c| c.task == *task && c.model == m.name())
+                .map_or(task.as_str(), |c| c.dataset.as_str());
+            let stem = format!("{dataset}_{}_seed0", m.name());
             let name = format!("{task}, model {}", model_label(m));
             let _ = writeln!(r, "### {name}\n");
             let _ = writeln!(r, "![{name}: loss curves](figures/{stem}_loss.png)\n");
@@ -431,6 +536,9 @@ mod tests {
         let rate = |k: usize| 100.0 * k as f64 / trials as f64;
         Cell {
             task: "drawer".into(),
+            dataset: "drawer".into(),
+            demos: 6,
+            image_size: 16,
             model: "iii".into(),
             success: successes.iter().map(|&k| rate(k)).collect(),
             successes: successes.to_vec(),
@@ -457,9 +565,19 @@ mod tests {
             seeds,
             settings: &Profile::Smoke.settings(),
             tasks: &tasks,
-            cells: &[cell],
+            cells: std::slice::from_ref(&cell),
+            sweep: std::slice::from_ref(&cell),
             wall: "",
             machine: &Machine::current(),
+            jobs: &crate::pipeline::reproduce::timing::summarise(
+                &crate::pipeline::reproduce::plan::Plan::new(
+                    Profile::Smoke,
+                    &tasks,
+                    &[Variant::SensoryUnion],
+                    seeds,
+                ),
+                &[],
+            ),
         })
     }
 
