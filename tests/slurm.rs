@@ -264,4 +264,54 @@ fn slurm_runs_the_plan_as_the_local_launcher_does_names_a_failed_job_and_resumes
         report.contains("## Jobs") && report.contains("Critical path"),
         "{report}"
     );
+    // A submission Slurm rejects stops the launch with sbatch's own message.
+    let rejected = cluster.reproduce(
+        &slurm,
+        &["--launcher", "slurm", "--sbatch-arg=--partition=nowhere"],
+    );
+    let message = String::from_utf8_lossy(&rejected.stderr);
+    assert!(!rejected.status.success());
+    for needle in [
+        "sbatch refused stage `demos`",
+        "nowhere",
+        "nothing finished is lost",
+    ] {
+        assert!(message.contains(needle), "`{needle}` not in: {message}");
+    }
+    assert!(
+        slurm.join("report.md").is_file(),
+        "the finished report was lost"
+    );
+}
+
+/// Without `sbatch` on the PATH a launch is refused, naming it, before anything is
+/// written; `--job` on a directory without a plan is refused too. (No cluster needed.)
+#[test]
+fn a_launch_without_sbatch_is_refused_before_anything_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let out_arg = out.display().to_string();
+    let args = [
+        "reproduce",
+        "--profile",
+        "smoke",
+        "--out",
+        &out_arg,
+        "--launcher",
+        "slurm",
+    ];
+    let refused = common::command(&args)
+        .env("PATH", tmp.path())
+        .output()
+        .unwrap();
+    let message = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(
+        message.contains("`sbatch`, which is not on the PATH"),
+        "{message}"
+    );
+    assert!(!out.exists(), "the refused launch created its directory");
+    let job = common::dpl(&["reproduce", "--out", &out_arg, "--job", "train/0"]);
+    assert!(!job.status.success());
+    assert!(String::from_utf8_lossy(&job.stderr).contains("holds no plan.json"));
 }

@@ -69,6 +69,23 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), Erro
     write_file(path, serde_json::to_string_pretty(value)?.as_bytes())
 }
 
+/// Reads the JSON file `path` as a `T`, if there is one; a file that is not a `T` is an
+/// error naming it as `what`.
+pub fn read_json_if_exists<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &str,
+) -> Result<Option<T>, Error> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(None);
+    };
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| Error::Config {
+            path: path.to_path_buf(),
+            message: format!("not {what}: {e}"),
+        })
+}
+
 /// Appends `line` and a newline to the existing file `path`.
 pub fn append_line(path: &Path, line: &str) -> Result<(), Error> {
     let mut f = std::fs::OpenOptions::new()

@@ -70,16 +70,7 @@ impl Selection {
 
     /// Reads `RUN/selection.json`, if the run has one.
     pub fn read(run: &Path) -> Result<Option<Self>, Error> {
-        let path = run.join(SELECTION_FILE);
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            return Ok(None);
-        };
-        serde_json::from_str(&text)
-            .map(Some)
-            .map_err(|e| Error::Config {
-                path,
-                message: format!("not a checkpoint selection: {e}"),
-            })
+        crate::run::files::read_json_if_exists(&run.join(SELECTION_FILE), "a checkpoint selection")
     }
 }
 

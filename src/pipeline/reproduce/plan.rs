@@ -28,7 +28,7 @@
 
 use super::profile::{Condition, Profile, ProfileSettings};
 use crate::Error;
-use crate::run::files::write_json;
+use crate::run::files::{read_json_if_exists, write_json};
 use dpl_model::Variant;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -301,16 +301,8 @@ impl Plan {
 
     /// The plan in `out`, if it has one.
     pub fn read(out: &Path) -> Result<Option<Self>, Error> {
-        let path = out.join(PLAN_FILE);
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            return Ok(None);
-        };
-        serde_json::from_str(&text)
-            .map(Some)
-            .map_err(|e| Error::Config {
-                path,
-                message: format!("not a plan of dpl reproduce (version {PLAN_VERSION}): {e}"),
-            })
+        let what = format!("a plan of dpl reproduce (version {PLAN_VERSION})");
+        read_json_if_exists(&out.join(PLAN_FILE), &what)
     }
 
     /// Writes the plan to `out/plan.json` (atomically).
