@@ -294,6 +294,32 @@ fn bad_choices_and_other_protocols_are_refused() {
             "{needle}: the output directory was created"
         );
     }
+    // Sweep values out of range or repeated.
+    for (demos, sizes, needle) in [
+        (vec![5], vec![], "--demos 5"),
+        (vec![6, 6], vec![], "--demos 6"),
+        (vec![], vec![4], "--image-size 4"),
+        (vec![], vec![16, 16], "--image-size 16"),
+    ] {
+        let message = reproduce(&ReproduceOptions {
+            profile: Profile::Smoke,
+            tasks: vec![],
+            models: MODELS.to_vec(),
+            seeds: 1,
+            demos,
+            image_sizes: sizes,
+            out: fresh.clone(),
+            launcher: Launcher::Local { workers: 1 },
+            log: Box::new(|_: &str| {}),
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(message.contains(needle), "`{needle}` not in {message}");
+        assert!(
+            !fresh.exists(),
+            "{needle}: the output directory was created"
+        );
+    }
     // A directory begun under protocol 1 (whose test placements were development ones).
     let old = tmp.path().join("old");
     std::fs::create_dir_all(&old).unwrap();
