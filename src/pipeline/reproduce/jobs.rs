@@ -19,7 +19,9 @@ use crate::pipeline::datasets::generate_dataset;
 use crate::pipeline::predict::predict;
 use crate::pipeline::training::{self, TrainOptions};
 use crate::run::config::ConfigSources;
-use crate::run::files::{create_dir, temporary_beside, write_file, write_json};
+use crate::run::files::{
+    create_dir, read_json_if_exists, temporary_beside, write_file, write_json,
+};
 use crate::run::selection::{SelectOptions, Selection};
 use crate::run::{LAST_FILE, LOSS_PLOT, MODEL_FILE, SELECTED_FILE, load_run};
 use dpl_model::{Checkpoint, Variant};
@@ -77,6 +79,8 @@ impl Reused {
 /// A task × sweep point × model × seed: its data, its settings, where its run lives and how
 /// its log lines begin.
 struct Run {
+    /// Its index in the run stages (`train/<index>`, …).
+    index: usize,
     task: usize,
     /// Its demos job (task × point).
     demos: usize,
@@ -132,6 +136,7 @@ impl<'a> Pipeline<'a> {
                 let (variant, seed) = (j.model.unwrap_or(Variant::Single), j.seed.unwrap_or(0));
                 let dataset = plan.dataset(t, j.condition);
                 Run {
+                    index: j.index,
                     task: t,
                     demos: t * points + j.condition,
                     settings: plan.settings_at(j.condition),
@@ -335,7 +340,7 @@ impl<'a> Pipeline<'a> {
         }
         let index = match stage {
             Stage::Demos => run.demos,
-            _ => self.runs.iter().position(|r| r.dir == run.dir).unwrap_or(0),
+            _ => run.index,
         };
         Err(Error::Run(format!(
             "{} {} has not finished: run `dpl reproduce --out {} --job {}/{index}` first",
@@ -602,9 +607,8 @@ impl<'a> Pipeline<'a> {
             .jobs
             .iter()
             .filter_map(|job| {
-                let text = std::fs::read_to_string(record_path(&self.out, job)).ok()?;
-                let record: JobRecord = serde_json::from_str(&text).ok()?;
-                Some((job.id.clone(), record))
+                let record = read_json_if_exists(&record_path(&self.out, job), "a job record");
+                Some((job.id.clone(), record.ok().flatten()?))
             })
             .collect()
     }
