@@ -5,10 +5,83 @@
 use crate::Error;
 use crate::run::files::refuse_existing;
 use dpl_sim::render::{Renderer, save_gif};
-use dpl_tasks::dataset::{Demo, Manifest, write_dataset};
+use dpl_tasks::Split;
+use dpl_tasks::dataset::{Demo, Manifest, SplitArrays, split_arrays, split_name, write_dataset};
 use dpl_tasks::{DemoOptions, Task, demos, run_demo};
 use serde::Serialize;
 use std::path::Path;
+
+/// A task's demonstrations with the manifest and prop names a dataset stores them under.
+#[derive(Debug, Clone)]
+pub struct DemoSet {
+    /// The dataset's top-level manifest.
+    pub manifest: Manifest,
+    /// The demonstrations, recorded at the sensor rate.
+    pub demos: Vec<Demo>,
+    /// Names of the prop-state values.
+    pub prop_names: Vec<String>,
+}
+
+impl DemoSet {
+    /// Records `num` demonstrations of `task` from `seed` with `image_size` images.
+    pub fn record(
+        task: &dyn Task,
+        num: usize,
+        seed: u64,
+        image_size: u32,
+        renderer: &mut Renderer,
+        progress: impl FnMut(usize),
+    ) -> Result<Self, Error> {
+        if num == 0 {
+            return Err(Error::Run(
+                "the number of demonstrations must be > 0".into(),
+            ));
+        }
+        let demos = demos::generate(task, num, seed, renderer, image_size, progress)?;
+        let manifest = Manifest {
+            task: task.name().to_string(),
+            seed,
+            sensor_hz: 50.0,
+            model_hz: 10.0,
+            attention_points: task.attention_points(),
+            generator: dpl_tasks::dataset::GENERATOR.to_string(),
+            splits: ["train", "validation"]
+                .into_iter()
+                .filter(|s| demos.iter().any(|d| split_name(d.placement.split) == *s))
+                .map(String::from)
+                .collect(),
+        };
+        let prop_names = task
+            .prop_state_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        Ok(Self {
+            manifest,
+            demos,
+            prop_names,
+        })
+    }
+
+    /// The splits as the arrays a dataset directory stores (train, then validation).
+    pub fn splits(&self) -> Result<Vec<SplitArrays>, Error> {
+        let factor = (self.manifest.sensor_hz / self.manifest.model_hz)
+            .round()
+            .max(1.0) as usize;
+        let mut out = Vec::new();
+        for split in [Split::Train, Split::Validation] {
+            let chosen: Vec<&Demo> = self
+                .demos
+                .iter()
+                .filter(|d| d.placement.split == split)
+                .collect();
+            if !chosen.is_empty() {
+                out.push(split_arrays(split, &chosen, factor, &self.prop_names)?);
+            }
+        }
+        Ok(out)
+    }
+}
 
 /// Generates `num` demonstrations of `task` from `seed` with `image_size` images and writes
 /// them to `dir` (refused when `dir` exists, unless `force`). Returns the demonstrations.
@@ -23,37 +96,12 @@ pub fn generate_dataset(
     force: bool,
     progress: impl FnMut(usize),
 ) -> Result<Vec<Demo>, Error> {
-    if num == 0 {
-        return Err(Error::Run(
-            "the number of demonstrations must be > 0".into(),
-        ));
+    if num > 0 {
+        refuse_existing(dir, force)?;
     }
-    refuse_existing(dir, force)?;
-    let demos = demos::generate(task, num, seed, renderer, image_size, progress)?;
-    let manifest = Manifest {
-        task: task.name().to_string(),
-        seed,
-        sensor_hz: 50.0,
-        model_hz: 10.0,
-        attention_points: task.attention_points(),
-        generator: dpl_tasks::dataset::GENERATOR.to_string(),
-        splits: ["train", "validation"]
-            .into_iter()
-            .filter(|s| {
-                demos
-                    .iter()
-                    .any(|d| dpl_tasks::dataset::split_name(d.placement.split) == *s)
-            })
-            .map(String::from)
-            .collect(),
-    };
-    let names: Vec<String> = task
-        .prop_state_names()
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    write_dataset(dir, &manifest, &demos, &names, force)?;
-    Ok(demos)
+    let set = DemoSet::record(task, num, seed, image_size, renderer, progress)?;
+    write_dataset(dir, &set.manifest, &set.demos, &set.prop_names, force)?;
+    Ok(set.demos)
 }
 
 /// Writes an animated GIF of every demonstration's task-camera frames (`size`×`size`, at

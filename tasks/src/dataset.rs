@@ -185,18 +185,51 @@ fn padded_props(seqs: &[&Vec<Vec<f32>>], steps: usize, width: usize) -> Vec<f32>
     out
 }
 
-fn write_split(
-    dir: &Path,
+/// One array of a split: its file stem (`images`, `joints`, `joints_50hz`, …), shape and
+/// data.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SplitArray {
+    /// `u8` data (the images).
+    U8 {
+        /// File stem.
+        name: &'static str,
+        /// Shape.
+        shape: Vec<usize>,
+        /// Row-major data.
+        data: Vec<u8>,
+    },
+    /// `f32` data.
+    F32 {
+        /// File stem.
+        name: &'static str,
+        /// Shape.
+        shape: Vec<usize>,
+        /// Row-major data.
+        data: Vec<f32>,
+    },
+}
+
+/// A split in memory: exactly the arrays and the manifest [`write_dataset`] stores in the
+/// split's directory.
+#[derive(Debug, Clone)]
+pub struct SplitArrays {
+    /// Its manifest (`manifest.json`).
+    pub manifest: SplitManifest,
+    /// Its arrays, one per `.npy` file.
+    pub arrays: Vec<SplitArray>,
+}
+
+/// The arrays of one split: the recordings at the model rate (every `factor`-th sample,
+/// padded with their last sample to the longest) and at the sensor rate (`_50hz`).
+pub fn split_arrays(
     split: Split,
     demos: &[&Demo],
     factor: usize,
     prop_names: &[String],
-) -> Result<(), DatasetError> {
-    let name = split_name(split);
+) -> Result<SplitArrays, DatasetError> {
     if demos.is_empty() {
-        return Err(DatasetError::Empty(name.into()));
+        return Err(DatasetError::Empty(split_name(split).into()));
     }
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
     let low: Vec<Recording> = demos
         .iter()
         .map(|d| d.recording.downsample(factor))
@@ -217,51 +250,48 @@ fn write_split(
             }
         }
     }
-    npy::write(
-        &dir.join("images.npy"),
-        Dtype::U8,
-        &[n, steps, size, size, 3],
-        &images,
-    )?;
+    let mut arrays = vec![SplitArray::U8 {
+        name: "images",
+        shape: vec![n, steps, size, size, 3],
+        data: images,
+    }];
     let p = prop_names.len();
-    for (rate, recs, t) in [
-        ("", low.iter().collect::<Vec<_>>(), steps),
+    let rates: [(&[&'static str; 5], Vec<&Recording>, usize); 2] = [
         (
-            "_50hz",
+            &["joints", "commands", "torques", "tcp", "props"],
+            low.iter().collect(),
+            steps,
+        ),
+        (
+            &[
+                "joints_50hz",
+                "commands_50hz",
+                "torques_50hz",
+                "tcp_50hz",
+                "props_50hz",
+            ],
             demos.iter().map(|d| &d.recording).collect(),
             steps50,
         ),
-    ] {
-        let j: Vec<_> = recs.iter().map(|r| &r.joints).collect();
-        let c: Vec<_> = recs.iter().map(|r| &r.commands).collect();
-        let q: Vec<_> = recs.iter().map(|r| &r.torques).collect();
+    ];
+    for (names, recs, t) in rates {
+        let of = |f: fn(&Recording) -> &Vec<[f32; 8]>| -> Vec<f32> {
+            padded(&recs.iter().map(|r| f(r)).collect::<Vec<_>>(), t)
+        };
         let tcp: Vec<_> = recs.iter().map(|r| &r.tcp).collect();
         let props: Vec<_> = recs.iter().map(|r| &r.props).collect();
-        npy::write_f32(
-            &dir.join(format!("joints{rate}.npy")),
-            &[n, t, 8],
-            &padded(&j, t),
-        )?;
-        npy::write_f32(
-            &dir.join(format!("commands{rate}.npy")),
-            &[n, t, 8],
-            &padded(&c, t),
-        )?;
-        npy::write_f32(
-            &dir.join(format!("torques{rate}.npy")),
-            &[n, t, 8],
-            &padded(&q, t),
-        )?;
-        npy::write_f32(
-            &dir.join(format!("tcp{rate}.npy")),
-            &[n, t, 7],
-            &padded(&tcp, t),
-        )?;
-        npy::write_f32(
-            &dir.join(format!("props{rate}.npy")),
-            &[n, t, p],
-            &padded_props(&props, t, p),
-        )?;
+        let f32s = [
+            (names[0], vec![n, t, 8], of(|r| &r.joints)),
+            (names[1], vec![n, t, 8], of(|r| &r.commands)),
+            (names[2], vec![n, t, 8], of(|r| &r.torques)),
+            (names[3], vec![n, t, 7], padded(&tcp, t)),
+            (names[4], vec![n, t, p], padded_props(&props, t, p)),
+        ];
+        arrays.extend(f32s.into_iter().map(|(name, shape, data)| SplitArray::F32 {
+            name,
+            shape,
+            data,
+        }));
     }
     let all = || demos.iter().map(|d| &d.recording);
     let manifest = SplitManifest {
@@ -280,7 +310,29 @@ fn write_split(
         torque_bounds: bounds(all().flat_map(|r| r.torques.iter().copied())),
         prop_names: prop_names.to_vec(),
     };
-    write_json(&dir.join("manifest.json"), &manifest)
+    Ok(SplitArrays { manifest, arrays })
+}
+
+fn write_split(
+    dir: &Path,
+    split: Split,
+    demos: &[&Demo],
+    factor: usize,
+    prop_names: &[String],
+) -> Result<(), DatasetError> {
+    let arrays = split_arrays(split, demos, factor, prop_names)?;
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    for array in &arrays.arrays {
+        match array {
+            SplitArray::U8 { name, shape, data } => {
+                npy::write(&dir.join(format!("{name}.npy")), Dtype::U8, shape, data)?;
+            }
+            SplitArray::F32 { name, shape, data } => {
+                npy::write_f32(&dir.join(format!("{name}.npy")), shape, data)?;
+            }
+        }
+    }
+    write_json(&dir.join("manifest.json"), &arrays.manifest)
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DatasetError> {

@@ -205,6 +205,9 @@ pub trait Task: std::fmt::Debug + Send + Sync {
     fn prop_state(&self, scene: &TaskScene) -> Vec<f64>;
     /// Task progress in the task's unit (lift height m, drawer travel m, door angle rad).
     fn progress(&self, scene: &TaskScene) -> f64;
+    /// The progress at which the task is achieved (with its other conditions, such as the
+    /// cube held between the fingers): the scale of [`Task::progress`].
+    fn progress_goal(&self) -> f64;
     /// Whether the task is achieved in the scene's current state.
     fn success(&self, scene: &TaskScene) -> bool;
     /// Whether the hand holds the prop now (the object lifted between the fingers, the
@@ -228,6 +231,14 @@ pub fn holds(scene: &TaskScene, point: &nalgebra::Point3<f64>) -> bool {
     closed && (tcp - point.coords).norm() < ENGAGE_DISTANCE
 }
 
+/// Every task, in the paper's order, as statics (for holders that outlive any scope, such
+/// as a Python environment).
+pub static TASKS: [&'static dyn Task; 3] = [
+    &crate::picking::Picking,
+    &crate::drawer::Drawer,
+    &crate::door::Door,
+];
+
 /// Every task, in the paper's order.
 pub fn tasks() -> Vec<Box<dyn Task>> {
     vec![
@@ -242,12 +253,25 @@ pub fn task(name: &str) -> Result<Box<dyn Task>, TaskError> {
     tasks()
         .into_iter()
         .find(|t| t.name() == name)
-        .ok_or_else(|| TaskError::UnknownTask {
-            name: name.to_string(),
-            known: tasks()
-                .iter()
-                .map(|t| t.name())
-                .collect::<Vec<_>>()
-                .join(", "),
-        })
+        .ok_or_else(|| unknown_task(name))
+}
+
+/// The static task named `name` (one of [`TASKS`]).
+pub fn static_task(name: &str) -> Result<&'static dyn Task, TaskError> {
+    TASKS
+        .iter()
+        .copied()
+        .find(|t| t.name() == name)
+        .ok_or_else(|| unknown_task(name))
+}
+
+fn unknown_task(name: &str) -> TaskError {
+    TaskError::UnknownTask {
+        name: name.to_string(),
+        known: TASKS
+            .iter()
+            .map(|t| t.name())
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
 }

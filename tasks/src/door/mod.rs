@@ -82,6 +82,10 @@ impl Task for Door {
     }
 
     /// The door's angle (rad).
+    fn progress_goal(&self) -> f64 {
+        OPEN_SUCCESS
+    }
+
     fn progress(&self, scene: &TaskScene) -> f64 {
         scene.joint_position()
     }

@@ -67,6 +67,10 @@ impl Task for Drawer {
     }
 
     /// The drawer's travel (m).
+    fn progress_goal(&self) -> f64 {
+        OPEN_SUCCESS
+    }
+
     fn progress(&self, scene: &TaskScene) -> f64 {
         scene.joint_position()
     }

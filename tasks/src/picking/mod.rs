@@ -60,6 +60,10 @@ impl Task for Picking {
     }
 
     /// The cube's lift above the table (m).
+    fn progress_goal(&self) -> f64 {
+        LIFT_SUCCESS
+    }
+
     fn progress(&self, scene: &TaskScene) -> f64 {
         success::lift(scene)
     }
