@@ -135,18 +135,29 @@ impl Controller for CommandReplay {
 
     fn step(&mut self, _observation: &RawObservation<'_>) -> Result<Step, Error> {
         self.next = (self.next + 1).min(self.commands.len() - 1);
-        let commands = self.commands[self.next];
-        let (lo, hi) = self.widths;
+        Ok(Step::Command(Control::of_commands(
+            self.commands[self.next],
+            self.widths,
+        )))
+    }
+}
+
+impl Control {
+    /// The control of a controller without attention or hidden state that sends `commands`
+    /// (raw units), its gripper width normalised over `widths` (closed, open) as the model's
+    /// training normalises it.
+    pub fn of_commands(commands: [f32; 8], widths: (f64, f64)) -> Self {
+        let (lo, hi) = widths;
         let span = (hi - lo).max(1e-9);
         let (low, high) = (dpl_model::Bounds::LOW, dpl_model::Bounds::HIGH);
         let gripper = (low + (high - low) * ((commands[7] as f64 - lo) / span)) as f32;
-        Ok(Step::Command(Control {
+        Self {
             commands,
             gripper,
             points_encoded: Vec::new(),
             points_predicted: Vec::new(),
             hidden: Vec::new(),
-        }))
+        }
     }
 }
 

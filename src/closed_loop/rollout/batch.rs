@@ -139,7 +139,7 @@ fn faulted(t: &BatchTrial<'_>, kind: FailureKind, message: String) -> Trial {
     Trial::faulted(t.index, t.seed, t.placement, kind, message)
 }
 
-fn finish(episode: Episode<'_>, t: &BatchTrial<'_>, end: Ending) -> Trial {
+fn finish(mut episode: Episode<'_>, t: &BatchTrial<'_>, end: Ending) -> Trial {
     episode.finish(t.index, t.seed, t.placement, end)
 }
 
@@ -247,7 +247,10 @@ fn render_group(group: &[Request<'_>], renderer: &mut Renderer) -> Result<Vec<Vi
 
 /// The frames of `views`, in order: one tiled render per image size (the cameras of one
 /// task and controller share theirs).
-fn tiles(renderer: &mut Renderer, views: &[(&World, &Camera)]) -> Result<Vec<Frame>, Error> {
+pub(super) fn tiles(
+    renderer: &mut Renderer,
+    views: &[(&World, &Camera)],
+) -> Result<Vec<Frame>, Error> {
     let size = |i: usize| (views[i].1.width, views[i].1.height);
     let mut sizes: Vec<(u32, u32)> = (0..views.len()).map(size).collect();
     sizes.sort_unstable();

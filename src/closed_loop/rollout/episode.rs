@@ -131,6 +131,16 @@ impl<'t> Episode<'t> {
         Ok(episode)
     }
 
+    /// The scene as it stands.
+    pub(super) fn scene(&self) -> &TaskScene {
+        &self.scene
+    }
+
+    /// The task camera the controller looks through (or the recorded frames' view).
+    pub(super) fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
     /// Whether a control step renders the task camera.
     pub(super) fn renders(&self) -> bool {
         self.size > 0 || self.options.frames
@@ -256,7 +266,7 @@ impl<'t> Episode<'t> {
 
     /// The measured joints, the last command (its gripper entry per
     /// [`RolloutOptions::gripper_input`]) and the torques, as the controller sees them.
-    fn observed_signals(&self) -> ([f32; 8], [f32; 8], [f32; 8]) {
+    pub(super) fn observed_signals(&self) -> ([f32; 8], [f32; 8], [f32; 8]) {
         let panda = &self.scene.panda;
         let (m, c, t) = match panda.sensors() {
             Some(s) => (s.measured, s.commanded, s.torques),
@@ -351,8 +361,9 @@ impl<'t> Episode<'t> {
         Ok(Ok(tick.control))
     }
 
+    /// The trial of the episode as it stands (its record moves into the trial).
     pub(super) fn finish(
-        self,
+        &mut self,
         index: usize,
         seed: u64,
         placement: &Placement,
@@ -360,7 +371,7 @@ impl<'t> Episode<'t> {
     ) -> Trial {
         // A success stands whatever happened in the jerk window after it.
         let at = self.succeeded.unwrap_or_else(|| self.now());
-        let mut r = self.record;
+        let mut r = std::mem::take(&mut self.record);
         let window = if self.options.jerk_window > 0.0 {
             let samples = (self.options.jerk_window / self.sensor_dt + 1e-6).floor() as usize + 1;
             &r.tcp[..samples.min(r.tcp.len())]

@@ -26,8 +26,12 @@
 //! [`rollout`] runs one episode; [`rollout_batch`] runs many in lockstep (their task
 //! cameras rendered as the tiles of one pass, their controllers and physics stepped in
 //! parallel), each trial byte for byte what [`rollout`] gives for it alone.
+//!
+//! [`env`] turns the loop inside out for gymnasium-style callers: an environment returns
+//! each observation and takes each action, one control period per call.
 
 mod batch;
+pub mod env;
 mod episode;
 mod trial;
 
