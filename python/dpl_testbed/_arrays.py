@@ -4,8 +4,6 @@ import math
 
 import numpy as np
 
-from . import _core
-
 
 def action_bytes(actions, n):
     """The actions of ``n`` environments as float32 bytes, after checking them: a real
@@ -81,4 +79,4 @@ def episode_seed(rng):
     return int(rng.integers(0, 2**63, dtype=np.int64))
 
 
-__all__ = ["action_bytes", "placement", "unpack", "episode_seed", "_core"]
+__all__ = ["action_bytes", "placement", "unpack", "episode_seed"]

@@ -136,7 +136,10 @@ impl PyVecEnv {
         let inner = py
             .detach(move || VecEnv::new(&task, n, options, threads))
             .map_err(err)?;
-        let t = inner.env(0).map(|e| e.task()).ok_or_else(|| err("empty"))?;
+        let t = inner
+            .env(0)
+            .map(|e| e.task())
+            .ok_or_else(|| err("a vector environment needs at least one environment"))?;
         Ok(Self {
             task: t.name(),
             n,

@@ -30,7 +30,7 @@ def test_a_vector_env_of_8_matches_8_single_envs_on_any_thread_count():
         assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
         assert env.single_action_space.shape == (8,) and env.action_space.shape == (8, 8)
         obs, info = env.reset(seed=40)
-        assert obs["image"].shape == (8, 16, 16, 3) and list(info["seed"]) == list(info["seed"])
+        assert obs["image"].shape == (8, 16, 16, 3) and len(set(info["seed"])) == 8
         seen = [obs]
         for t in range(steps):
             obs, rewards, terminated, truncated, info = env.step(actions[t])
