@@ -74,9 +74,16 @@ def unpack(out, n, image_size):
     )
 
 
+def frame(core, k):
+    """Environment ``k``'s render (task camera | bird's-eye view) as a uint8 [H, W, 3]
+    array."""
+    data, h, w = core.render(k)
+    return np.frombuffer(data, np.uint8).reshape(h, w, 3).copy()
+
+
 def episode_seed(rng):
     """The seed of an episode's scene, drawn from a numpy generator."""
     return int(rng.integers(0, 2**63, dtype=np.int64))
 
 
-__all__ = ["action_bytes", "placement", "unpack", "episode_seed"]
+__all__ = ["action_bytes", "placement", "unpack", "frame", "episode_seed"]

@@ -25,12 +25,11 @@ from .vector import DplVectorEnv
 def record(env, task, seed, steps):
     """The scripted actions of the episodes ``reset(seed)`` starts, ``steps`` control periods
     each (fewer when an episode ends earlier)."""
-    obs, info = env.reset(seed=seed)
+    _, infos = env.reset(seed=seed)
     policies = []
     for k in range(env.num_envs):
         p = scripted_policy(task)
-        p.reset({"task": task, "seed": info["seed"][k],
-                 "placement": {key: info["placement"][key][k] for key in ("dx", "dy", "yaw")}})
+        p.reset(env.info_of(infos, k))
         policies.append(p)
     actions = []
     for _ in range(steps):

@@ -6,7 +6,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import _core
-from ._arrays import action_bytes, episode_seed, placement, unpack
+from ._arrays import action_bytes, episode_seed, frame, placement, unpack
 
 #: The registered environment id of each task.
 ENV_IDS = {"picking": "dpl/Picking-v0", "drawer": "dpl/Drawer-v0", "door": "dpl/Door-v0"}
@@ -123,8 +123,7 @@ class DplEnv(gym.Env):
             return None
         if self._ended is None:
             raise RuntimeError("render() before reset(): call reset() first")
-        data, h, w = self._core.render(0)
-        return np.frombuffer(data, np.uint8).reshape(h, w, 3).copy()
+        return frame(self._core, 0)
 
 
 def register_envs():

@@ -8,7 +8,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from ._arrays import action_bytes, episode_seed, placement, unpack
+from ._arrays import action_bytes, episode_seed, frame, placement, unpack
 from .envs import action_space, check_options, check_render_mode, check_task, observation_space
 
 
@@ -109,6 +109,17 @@ class DplVectorEnv(VectorEnv):
         self._autoreset = terminated | truncated
         return obs, rewards, terminated, truncated, self._vector_infos(infos)
 
+    @staticmethod
+    def info_of(infos, k):
+        """Environment ``k``'s info dict out of a step's or reset's vector infos (what a
+        policy's ``reset(info)`` takes)."""
+        return {
+            key: ({p: value[p][k] for p in value if not p.startswith("_")}
+                  if isinstance(value, dict) else value[k])
+            for key, value in infos.items()
+            if not key.startswith("_") and infos[f"_{key}"][k]
+        }
+
     def _vector_infos(self, infos):
         out = {}
         for k, info in enumerate(infos):
@@ -122,8 +133,4 @@ class DplVectorEnv(VectorEnv):
             return None
         if self._rngs is None:
             raise RuntimeError("render() before reset(): call reset() first")
-        frames = []
-        for k in range(self.num_envs):
-            data, h, w = self._core.render(k)
-            frames.append(np.frombuffer(data, np.uint8).reshape(h, w, 3).copy())
-        return tuple(frames)
+        return tuple(frame(self._core, k) for k in range(self.num_envs))

@@ -6,8 +6,6 @@
 //! copy there.
 
 use dpl_testbed::closed_loop::controller::{CommandReplay, Controller, Step};
-use dpl_testbed::closed_loop::interpolation::Interpolation;
-use dpl_testbed::closed_loop::rollout::GripperInput;
 use dpl_testbed::closed_loop::rollout::env::{
     self, Command, EnvOptions, Observation, Status, VecEnv,
 };
@@ -58,30 +56,20 @@ fn placement(p: (f64, f64, f64)) -> dpl_tasks::Placement {
     }
 }
 
+/// A named option's value (`cubic`, `predicted`, …) by the enum's own serde names.
+fn choice<T: serde::de::DeserializeOwned>(what: &str, name: &str) -> PyResult<T> {
+    serde_json::from_value(serde_json::Value::String(name.to_string()))
+        .map_err(|e| err(format!("{what} `{name}`: {e}")))
+}
+
 fn options(
     image_size: u32,
     interpolation: &str,
     gripper_input: &str,
     gripper_widths: Option<(f64, f64)>,
 ) -> PyResult<EnvOptions> {
-    let interpolation = match interpolation {
-        "cubic" => Interpolation::Cubic,
-        "linear" => Interpolation::Linear,
-        other => {
-            return Err(err(format!(
-                "interpolation `{other}`: choose cubic or linear"
-            )));
-        }
-    };
-    let gripper_input = match gripper_input {
-        "predicted" => GripperInput::Predicted,
-        "sent" => GripperInput::Sent,
-        other => {
-            return Err(err(format!(
-                "gripper_input `{other}`: choose predicted or sent"
-            )));
-        }
-    };
+    let interpolation = choice("interpolation", interpolation)?;
+    let gripper_input = choice("gripper_input", gripper_input)?;
     let default = EnvOptions::default();
     Ok(EnvOptions {
         image_size,
@@ -203,10 +191,7 @@ impl PyVecEnv {
                         None => Command::Act(a),
                     })
                     .collect();
-                lock(&self.inner)
-                    .map_err(|e| e.to_string())?
-                    .step(&commands)
-                    .map_err(|e| e.to_string())
+                self.with_env(|env| env.step(&commands))
             })
             .map_err(err)?;
         self.pack(py, &results)
@@ -227,18 +212,20 @@ impl PyVecEnv {
         }
         let actions = floats(actions);
         py.detach(|| {
-            let mut inner = lock(&self.inner).map_err(|e| e.to_string())?;
-            let start = std::time::Instant::now();
-            let mut steps = 0;
-            for step in actions.chunks_exact(self.n * 8) {
-                let commands: Vec<Command<'_>> = step.chunks_exact(8).map(Command::Act).collect();
-                let results = inner.step(&commands).map_err(|e| e.to_string())?;
-                steps += 1;
-                if results.iter().any(|(_, s)| s.terminated || s.truncated) {
-                    break;
+            self.with_env(|inner| {
+                let start = std::time::Instant::now();
+                let mut steps = 0;
+                for step in actions.chunks_exact(self.n * 8) {
+                    let commands: Vec<Command<'_>> =
+                        step.chunks_exact(8).map(Command::Act).collect();
+                    let results = inner.step(&commands)?;
+                    steps += 1;
+                    if results.iter().any(|(_, s)| s.terminated || s.truncated) {
+                        break;
+                    }
                 }
-            }
-            Ok::<_, String>((steps, start.elapsed().as_secs_f64()))
+                Ok((steps, start.elapsed().as_secs_f64()))
+            })
         })
         .map_err(err)
     }
@@ -246,12 +233,7 @@ impl PyVecEnv {
     /// Environment `i`'s scene: RGB bytes, height, width (task camera | bird's-eye view).
     fn render<'py>(&self, py: Python<'py>, i: usize) -> PyResult<(Bound<'py, PyBytes>, u32, u32)> {
         let image = py
-            .detach(|| {
-                lock(&self.inner)
-                    .map_err(|e| e.to_string())?
-                    .render(i)
-                    .map_err(|e| e.to_string())
-            })
+            .detach(|| self.with_env(|env| env.render(i)))
             .map_err(err)?;
         let (w, h) = image.dimensions();
         Ok((PyBytes::new(py, image.as_raw()), h, w))
@@ -259,6 +241,15 @@ impl PyVecEnv {
 }
 
 impl PyVecEnv {
+    /// Runs `f` on the environments (called with the GIL released); errors as text.
+    fn with_env<T>(
+        &self,
+        f: impl FnOnce(&mut VecEnv) -> Result<T, dpl_testbed::Error>,
+    ) -> Result<T, String> {
+        let mut env = lock(&self.inner).map_err(|e| e.to_string())?;
+        f(&mut env).map_err(|e| e.to_string())
+    }
+
     fn pack<'py>(
         &self,
         py: Python<'py>,

@@ -57,9 +57,7 @@ def test_autoreset_is_next_step_and_episodes_run_under_scripted_policies():
     obs, info = env.reset(seed=0)
 
     def reset_policy(k, info):
-        policies[k].reset({key: info[key][k] for key in ("task", "seed")} | {
-            "placement": {p: info["placement"][p][k] for p in ("dx", "dy", "yaw")}
-        })
+        policies[k].reset(env.unwrapped.info_of(info, k))
 
     for k in range(n):
         reset_policy(k, info)
