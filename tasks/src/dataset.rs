@@ -11,7 +11,13 @@
 //!     props.npy     f32 [N, T, P]          prop state (object pose / drawer travel / door angle)
 //!     *_50hz.npy                           the same low-dimensional arrays at the sensor rate
 //!     manifest.json                        lengths, placements, seeds, success, bounds
+//! DIR/{joint,command,torque,tcp,prop}_bounds.npy
+//!                   f32 [2, D]             min row, max row over both splits (eipl's
+//!                                          tutorials normalise with `joint_bounds.npy`)
 //! ```
+//!
+//! eipl's tutorials load `data/train` and `data/test`: `validation` is their `test`
+//! (`docs/datasets.md`).
 //!
 //! Sequences are padded to the longest with their last sample; the true lengths are in the
 //! split manifest. A dataset is written into a temporary sibling directory and renamed into
@@ -185,6 +191,28 @@ fn padded_props(seqs: &[&Vec<Vec<f32>>], steps: usize, width: usize) -> Vec<f32>
     out
 }
 
+/// File stems of the low-dimensional arrays at the model rate, in the order a split stores
+/// them: measured joints, commands, torques, TCP pose, prop state.
+pub const LOW_DIM: [&str; 5] = ["joints", "commands", "torques", "tcp", "props"];
+
+/// The same arrays at the sensor rate.
+pub const LOW_DIM_50HZ: [&str; 5] = [
+    "joints_50hz",
+    "commands_50hz",
+    "torques_50hz",
+    "tcp_50hz",
+    "props_50hz",
+];
+
+/// Stems of the dataset-level bounds files beside the splits, one per entry of [`LOW_DIM`].
+pub const BOUNDS_FILES: [&str; 5] = [
+    "joint_bounds",
+    "command_bounds",
+    "torque_bounds",
+    "tcp_bounds",
+    "prop_bounds",
+];
+
 /// One array of a split: its file stem (`images`, `joints`, `joints_50hz`, …), shape and
 /// data.
 #[derive(Debug, Clone, PartialEq)]
@@ -209,14 +237,105 @@ pub enum SplitArray {
     },
 }
 
+impl SplitArray {
+    /// The file stem.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::U8 { name, .. } | Self::F32 { name, .. } => name,
+        }
+    }
+
+    /// The shape.
+    pub fn shape(&self) -> &[usize] {
+        match self {
+            Self::U8 { shape, .. } | Self::F32 { shape, .. } => shape,
+        }
+    }
+}
+
 /// A split in memory: exactly the arrays and the manifest [`write_dataset`] stores in the
 /// split's directory.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SplitArrays {
     /// Its manifest (`manifest.json`).
     pub manifest: SplitManifest,
     /// Its arrays, one per `.npy` file.
     pub arrays: Vec<SplitArray>,
+}
+
+impl SplitArrays {
+    /// The `f32` array stored as `name` (`joints`, `tcp_50hz`, …).
+    pub fn floats(&self, name: &str) -> Option<(&[usize], &[f32])> {
+        self.arrays.iter().find_map(|a| match a {
+            SplitArray::F32 {
+                name: n,
+                shape,
+                data,
+            } if *n == name => Some((shape.as_slice(), data.as_slice())),
+            _ => None,
+        })
+    }
+
+    /// The images, `[N, T, S, S, 3]`.
+    pub fn images(&self) -> Option<(&[usize], &[u8])> {
+        self.arrays.iter().find_map(|a| match a {
+            SplitArray::U8 { shape, data, .. } => Some((shape.as_slice(), data.as_slice())),
+            SplitArray::F32 { .. } => None,
+        })
+    }
+}
+
+/// Splits `demos` by their placements' split into the arrays of each split present (train,
+/// then validation), sampling the model rate every `factor`-th sensor sample.
+pub fn demo_splits(
+    demos: &[Demo],
+    factor: usize,
+    prop_names: &[String],
+) -> Result<Vec<SplitArrays>, DatasetError> {
+    let mut out = Vec::new();
+    for split in [Split::Train, Split::Validation] {
+        let chosen: Vec<&Demo> = demos
+            .iter()
+            .filter(|d| d.placement.split == split)
+            .collect();
+        if !chosen.is_empty() {
+            out.push(split_arrays(split, &chosen, factor, prop_names)?);
+        }
+    }
+    Ok(out)
+}
+
+/// The factor from the sensor rate to the model rate of a manifest (5 for 50 → 10 Hz).
+pub fn rate_factor(manifest: &Manifest) -> usize {
+    (manifest.sensor_hz / manifest.model_hz).round().max(1.0) as usize
+}
+
+/// Per-dimension bounds of the `f32` array `name` over every split, counting the first
+/// `lengths` samples of each sequence (the true lengths, not the padding).
+pub fn array_bounds(splits: &[SplitArrays], name: &str, sensor_rate: bool) -> Option<Bounds> {
+    let mut out: Option<Bounds> = None;
+    for s in splits {
+        let (shape, data) = s.floats(name)?;
+        let (t, d) = (shape[1], shape[2]);
+        let lengths = if sensor_rate {
+            &s.manifest.lengths_50hz
+        } else {
+            &s.manifest.lengths
+        };
+        let b = out.get_or_insert_with(|| Bounds {
+            min: vec![f32::INFINITY; d],
+            max: vec![f32::NEG_INFINITY; d],
+        });
+        for (i, &len) in lengths.iter().enumerate() {
+            for row in data[i * t * d..(i * t + len) * d].chunks_exact(d.max(1)) {
+                for (k, v) in row.iter().enumerate() {
+                    b.min[k] = b.min[k].min(*v);
+                    b.max[k] = b.max[k].max(*v);
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The arrays of one split: the recordings at the model rate (every `factor`-th sample,
@@ -257,19 +376,9 @@ pub fn split_arrays(
     }];
     let p = prop_names.len();
     let rates: [(&[&'static str; 5], Vec<&Recording>, usize); 2] = [
+        (&LOW_DIM, low.iter().collect(), steps),
         (
-            &["joints", "commands", "torques", "tcp", "props"],
-            low.iter().collect(),
-            steps,
-        ),
-        (
-            &[
-                "joints_50hz",
-                "commands_50hz",
-                "torques_50hz",
-                "tcp_50hz",
-                "props_50hz",
-            ],
+            &LOW_DIM_50HZ,
             demos.iter().map(|d| &d.recording).collect(),
             steps50,
         ),
@@ -313,14 +422,7 @@ pub fn split_arrays(
     Ok(SplitArrays { manifest, arrays })
 }
 
-fn write_split(
-    dir: &Path,
-    split: Split,
-    demos: &[&Demo],
-    factor: usize,
-    prop_names: &[String],
-) -> Result<(), DatasetError> {
-    let arrays = split_arrays(split, demos, factor, prop_names)?;
+fn write_split(dir: &Path, arrays: &SplitArrays) -> Result<(), DatasetError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     for array in &arrays.arrays {
         match array {
@@ -365,6 +467,47 @@ pub fn write_dataset(
     if out.exists() && !force {
         return Err(DatasetError::Exists(out.to_path_buf()));
     }
+    let splits = demo_splits(demos, rate_factor(manifest), prop_names)?;
+    write_splits(out, manifest, &splits, force)
+}
+
+/// Writes splits already in memory as a dataset at `out`, atomically (see
+/// [`write_dataset`]), with the dataset-level bounds files beside them.
+pub fn write_splits(
+    out: &Path,
+    manifest: &Manifest,
+    splits: &[SplitArrays],
+    force: bool,
+) -> Result<(), DatasetError> {
+    write_atomically(out, force, |tmp| {
+        for arrays in splits {
+            write_split(&tmp.join(split_name(arrays.manifest.split)), arrays)?;
+        }
+        for (file, stem) in BOUNDS_FILES.iter().zip(LOW_DIM_50HZ) {
+            if let Some(b) = array_bounds(splits, stem, true) {
+                let rows = [b.min, b.max].concat();
+                npy::write_f32(
+                    &tmp.join(format!("{file}.npy")),
+                    &[2, rows.len() / 2],
+                    &rows,
+                )?;
+            }
+        }
+        write_json(&tmp.join("manifest.json"), manifest)
+    })
+}
+
+/// Writes a directory at `out` atomically: `fill` writes into a temporary sibling, which is
+/// renamed into place when it succeeds and removed when it fails. An existing `out` is an
+/// error unless `force`, in which case it is replaced only once the new one is complete.
+pub fn write_atomically<E: From<DatasetError>>(
+    out: &Path,
+    force: bool,
+    fill: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), E> {
+    if out.exists() && !force {
+        return Err(DatasetError::Exists(out.to_path_buf()).into());
+    }
     let parent = out
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -378,27 +521,8 @@ pub fn write_dataset(
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
     }
-    let factor = (manifest.sensor_hz / manifest.model_hz).round().max(1.0) as usize;
-    let result = (|| {
-        for split in [Split::Train, Split::Validation] {
-            let chosen: Vec<&Demo> = demos
-                .iter()
-                .filter(|d| d.placement.split == split)
-                .collect();
-            if chosen.is_empty() {
-                continue;
-            }
-            write_split(
-                &tmp.join(split_name(split)),
-                split,
-                &chosen,
-                factor,
-                prop_names,
-            )?;
-        }
-        write_json(&tmp.join("manifest.json"), manifest)
-    })();
-    if let Err(e) = result {
+    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    if let Err(e) = fill(&tmp) {
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(e);
     }
@@ -513,4 +637,50 @@ pub fn read_split(dir: &Path, split: Split) -> Result<SplitData, DatasetError> {
         commands,
         torques,
     })
+}
+
+/// Reads a whole dataset back into memory: its manifest and every split it names, each
+/// validated by [`read_split`] and with all its arrays (both rates), exactly as
+/// [`split_arrays`] made them.
+pub fn read_dataset(dir: &Path) -> Result<(Manifest, Vec<SplitArrays>), DatasetError> {
+    let manifest = read_manifest(dir)?;
+    let mut splits = Vec::new();
+    for split in [Split::Train, Split::Validation] {
+        if !manifest.splits.iter().any(|s| s == split_name(split)) {
+            continue;
+        }
+        let data = read_split(dir, split)?;
+        let m = data.manifest;
+        let split_dir = dir.join(split_name(split));
+        let (n, s) = (m.sequences, m.image_size as usize);
+        let mut arrays = vec![SplitArray::U8 {
+            name: "images",
+            shape: vec![n, m.steps, s, s, 3],
+            data: data.images,
+        }];
+        let widths = [8, 8, 8, 7, m.prop_names.len()];
+        for (names, steps) in [(LOW_DIM, m.steps), (LOW_DIM_50HZ, m.steps_50hz)] {
+            for (name, width) in names.into_iter().zip(widths) {
+                let shape = vec![n, steps, width];
+                let path = split_dir.join(format!("{name}.npy"));
+                let a = npy::read(&path)?;
+                if a.dtype != Dtype::F32 || a.shape != shape {
+                    return Err(DatasetError::Invalid {
+                        path,
+                        problem: format!(
+                            "{:?} {:?}, expected F32 {shape:?} from the manifest",
+                            a.dtype, a.shape
+                        ),
+                    });
+                }
+                let data = a.to_f32();
+                arrays.push(SplitArray::F32 { name, shape, data });
+            }
+        }
+        splits.push(SplitArrays {
+            manifest: m,
+            arrays,
+        });
+    }
+    Ok((manifest, splits))
 }

@@ -3,6 +3,9 @@
 
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
 
+mod common;
+use common::copy_dir;
+
 use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_tasks::dataset::{self, DatasetError, Manifest, read_manifest, read_split, write_dataset};
 use dpl_tasks::npy::{self, Dtype};
@@ -166,17 +169,4 @@ fn corruptions(tmp: &Path, a: &Path) {
         &|d| std::fs::write(d.join("images.npy"), b"not an npy").unwrap(),
         &["images.npy", "magic"],
     );
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).unwrap();
-        }
-    }
 }
