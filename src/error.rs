@@ -9,6 +9,9 @@ pub enum Error {
     /// A dataset problem.
     #[error(transparent)]
     Dataset(#[from] dpl_tasks::dataset::DatasetError),
+    /// A LeRobot dataset problem.
+    #[error(transparent)]
+    LeRobot(#[from] dpl_tasks::lerobot::LeRobotError),
     /// Arrays that do not fit the model.
     #[error(transparent)]
     Data(#[from] dpl_model::data::DataError),

@@ -3,7 +3,7 @@
 //! with the test build's own dependencies (this file never links it, so no interpreter
 //! symbols are needed), costing one crate and a link rather than a second release build.
 //!
-//! Needs `python3` with gymnasium, numpy and pytest (`.ci/run` installs them); set
+//! Needs `python3` with gymnasium, numpy, pytest and pyarrow (`.ci/run` installs them); set
 //! `DPL_SKIP_PYTHON_TEST=1` to skip it on a machine without them.
 
 #![allow(clippy::unwrap_used)]
@@ -46,7 +46,7 @@ fn package(root: &Path, extension: &Path) {
 
 fn python_has_the_test_tools() -> Result<(), String> {
     let out = Command::new("python3")
-        .args(["-c", "import gymnasium, numpy, pytest"])
+        .args(["-c", "import gymnasium, numpy, pytest, pyarrow"])
         .output()
         .map_err(|e| format!("python3 does not run: {e}"))?;
     if out.status.success() {
@@ -63,8 +63,8 @@ fn the_python_package_passes_its_tests() {
     }
     if let Err(e) = python_has_the_test_tools() {
         panic!(
-            "the Python tests need python3 with gymnasium, numpy and pytest \
-             (`pip install gymnasium numpy pytest`, or DPL_SKIP_PYTHON_TEST=1): {e}"
+            "the Python tests need python3 with gymnasium, numpy, pytest and pyarrow \
+             (`pip install gymnasium numpy pytest pyarrow`, or DPL_SKIP_PYTHON_TEST=1): {e}"
         );
     }
     let extension = extension();

@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_testbed::pipeline::datasets::{
-    CheckReport, check_demonstrator, generate_dataset, write_demo_gifs,
+    CheckReport, DemoSet, Format, check_demonstrator, write_demo_gifs,
 };
 use dpl_testbed::run::files::refuse_existing;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -41,9 +41,31 @@ struct GenerateArgs {
     /// Also write an animated GIF of each demonstration (task camera) under OUT/gifs/.
     #[arg(long)]
     gif: bool,
+    /// Layout: `npy` (eipl-style arrays per split) or `lerobot` (LeRobotDataset v3.0, with
+    /// the 50 Hz streams as a second dataset in `sensor_50hz/`).
+    #[arg(long, value_enum, default_value_t = FormatArg::Npy)]
+    format: FormatArg,
     /// Replace an existing dataset.
     #[arg(long)]
     force: bool,
+}
+
+/// `--format`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub(super) enum FormatArg {
+    /// eipl-style `.npy` arrays.
+    Npy,
+    /// LeRobotDataset v3.0.
+    Lerobot,
+}
+
+impl From<FormatArg> for Format {
+    fn from(f: FormatArg) -> Self {
+        match f {
+            FormatArg::Npy => Format::Npy,
+            FormatArg::Lerobot => Format::LeRobot,
+        }
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -91,24 +113,23 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<()> {
         };
         refuse_existing(&dir, args.force)?;
         let pb = bar(args.num, task.name());
-        let demos = generate_dataset(
+        let set = DemoSet::record(
             task.as_ref(),
             args.num,
             args.seed,
             args.image_size,
             &mut renderer,
-            &dir,
-            args.force,
             |i| pb.set_position(i as u64),
         )?;
+        set.write(&dir, args.format.into(), args.force)?;
         pb.finish();
         if args.gif {
-            write_demo_gifs(&dir.join("gifs"), &demos, args.image_size)?;
+            write_demo_gifs(&dir.join("gifs"), &set.demos, args.image_size)?;
         }
         eprintln!(
             "{}: {} demonstrations written to {}",
             task.name(),
-            demos.len(),
+            set.demos.len(),
             dir.display()
         );
     }

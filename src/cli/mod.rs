@@ -4,6 +4,7 @@
 mod bench;
 mod demos;
 mod eval;
+mod export;
 mod render;
 mod reproduce;
 mod robot;
@@ -31,6 +32,8 @@ enum Command {
     },
     /// Generate scripted demonstrations as a dataset, or check the demonstrator (`demos check`).
     Demos(demos::DemosArgs),
+    /// Convert an npy dataset to LeRobotDataset v3.0, or validate one (`export --check DIR`).
+    Export(export::ExportArgs),
     /// Render one camera frame of a task scene (or the Panda on its table) to a PNG.
     Render(render::RenderArgs),
     /// Train a DPL model on a dataset (`--model i|ii|iii`).
@@ -58,6 +61,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Robot { command } => robot::run(command),
         Command::Demos(args) => demos::run(args),
+        Command::Export(args) => export::run(&args),
         Command::Render(args) => render::run(args),
         Command::Train(args) => train::run_train(args),
         Command::Predict(args) => train::run_predict(args),

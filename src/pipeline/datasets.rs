@@ -5,8 +5,10 @@
 use crate::Error;
 use crate::run::files::refuse_existing;
 use dpl_sim::render::{Renderer, save_gif};
-use dpl_tasks::Split;
-use dpl_tasks::dataset::{Demo, Manifest, SplitArrays, split_arrays, split_name, write_dataset};
+use dpl_tasks::dataset::{
+    Demo, Manifest, SplitArrays, demo_splits, rate_factor, read_dataset, split_name, write_dataset,
+};
+use dpl_tasks::lerobot;
 use dpl_tasks::{DemoOptions, Task, demos, run_demo};
 use serde::Serialize;
 use std::path::Path;
@@ -63,28 +65,38 @@ impl DemoSet {
         })
     }
 
+    /// Writes the set as a dataset at `dir` in `format`, atomically (an existing `dir` is an
+    /// error unless `force`).
+    pub fn write(&self, dir: &Path, format: Format, force: bool) -> Result<(), Error> {
+        match format {
+            Format::Npy => {
+                write_dataset(dir, &self.manifest, &self.demos, &self.prop_names, force)?
+            }
+            Format::LeRobot => lerobot::write(dir, &self.manifest, &self.splits()?, force)?,
+        }
+        Ok(())
+    }
+
     /// The splits as the arrays a dataset directory stores (train, then validation).
     pub fn splits(&self) -> Result<Vec<SplitArrays>, Error> {
-        let factor = (self.manifest.sensor_hz / self.manifest.model_hz)
-            .round()
-            .max(1.0) as usize;
-        let mut out = Vec::new();
-        for split in [Split::Train, Split::Validation] {
-            let chosen: Vec<&Demo> = self
-                .demos
-                .iter()
-                .filter(|d| d.placement.split == split)
-                .collect();
-            if !chosen.is_empty() {
-                out.push(split_arrays(split, &chosen, factor, &self.prop_names)?);
-            }
-        }
-        Ok(out)
+        let factor = rate_factor(&self.manifest);
+        Ok(demo_splits(&self.demos, factor, &self.prop_names)?)
     }
 }
 
+/// The layouts a dataset is written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Format {
+    /// eipl-style `.npy` arrays per split ([`dpl_tasks::dataset`]).
+    #[default]
+    Npy,
+    /// LeRobotDataset v3.0 ([`dpl_tasks::lerobot`]).
+    LeRobot,
+}
+
 /// Generates `num` demonstrations of `task` from `seed` with `image_size` images and writes
-/// them to `dir` (refused when `dir` exists, unless `force`). Returns the demonstrations.
+/// them to `dir` as an npy dataset (refused when `dir` exists, unless `force`). Returns the
+/// demonstrations.
 #[allow(clippy::too_many_arguments)]
 pub fn generate_dataset(
     task: &dyn Task,
@@ -100,8 +112,16 @@ pub fn generate_dataset(
         refuse_existing(dir, force)?;
     }
     let set = DemoSet::record(task, num, seed, image_size, renderer, progress)?;
-    write_dataset(dir, &set.manifest, &set.demos, &set.prop_names, force)?;
+    set.write(dir, Format::Npy, force)?;
     Ok(set.demos)
+}
+
+/// Converts the npy dataset at `dataset` into a LeRobot dataset at `out` (refused when `out`
+/// exists, unless `force`).
+pub fn export_lerobot(dataset: &Path, out: &Path, force: bool) -> Result<(), Error> {
+    refuse_existing(out, force)?;
+    let (manifest, splits) = read_dataset(dataset)?;
+    Ok(lerobot::write(out, &manifest, &splits, force)?)
 }
 
 /// Writes an animated GIF of every demonstration's task-camera frames (`size`×`size`, at

@@ -15,6 +15,7 @@ mod episode;
 mod error;
 pub mod failure;
 pub mod grasp;
+pub mod lerobot;
 pub mod npy;
 pub mod placement;
 pub mod script;

@@ -174,6 +174,8 @@ pub fn yawed(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
 pub trait Task: std::fmt::Debug + Send + Sync {
     /// Short name (`picking`, `drawer`, `door`).
     fn name(&self) -> &'static str;
+    /// The task in words, as a language-conditioned policy gets it (LeRobot's `task`).
+    fn instruction(&self) -> &'static str;
     /// Side L of the placement square (m).
     fn side(&self) -> f64;
     /// Number of attention points K the model uses for this task.

@@ -48,6 +48,10 @@ impl Task for Door {
         "door"
     }
 
+    fn instruction(&self) -> &'static str {
+        "Open the door."
+    }
+
     fn side(&self) -> f64 {
         0.05
     }

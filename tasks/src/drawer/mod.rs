@@ -33,6 +33,10 @@ impl Task for Drawer {
         "drawer"
     }
 
+    fn instruction(&self) -> &'static str {
+        "Open the drawer."
+    }
+
     fn side(&self) -> f64 {
         0.08
     }

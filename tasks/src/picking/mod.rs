@@ -31,6 +31,10 @@ impl Task for Picking {
         "picking"
     }
 
+    fn instruction(&self) -> &'static str {
+        "Pick up the cube and lift it."
+    }
+
     fn side(&self) -> f64 {
         0.08
     }
