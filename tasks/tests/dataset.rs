@@ -4,30 +4,12 @@
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
 
 mod common;
-use common::copy_dir;
+use common::{copy_dir, write_demos};
 
-use dpl_sim::render::{Renderer, RendererConfig};
-use dpl_tasks::dataset::{self, DatasetError, Manifest, read_manifest, read_split, write_dataset};
+use dpl_tasks::Split;
+use dpl_tasks::dataset::{DatasetError, read_manifest, read_split, write_dataset};
 use dpl_tasks::npy::{self, Dtype};
-use dpl_tasks::{Split, demos, task};
 use std::path::Path;
-
-fn make(dir: &Path, seed: u64, num: usize) {
-    let t = task("picking").unwrap();
-    let mut renderer = Renderer::new(RendererConfig::default()).unwrap();
-    let demos = demos::generate(t.as_ref(), num, seed, &mut renderer, 32, |_| {}).unwrap();
-    let manifest = Manifest {
-        task: "picking".into(),
-        seed,
-        sensor_hz: 50.0,
-        model_hz: 10.0,
-        attention_points: t.attention_points(),
-        generator: dataset::GENERATOR.into(),
-        splits: vec!["train".into(), "validation".into()],
-    };
-    let names: Vec<String> = t.prop_state_names().iter().map(|s| s.to_string()).collect();
-    write_dataset(dir, &manifest, &demos, &names, false).unwrap();
-}
 
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut out = Vec::new();
@@ -51,7 +33,7 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn dataset_round_trip_determinism_and_corruption() {
     let tmp = tempfile::tempdir().unwrap();
     let a = tmp.path().join("a");
-    make(&a, 4, 9);
+    write_demos(&a, "picking", 4, 9, 32);
 
     // Round trip: shapes, dtypes, lengths, splits.
     let manifest = read_manifest(&a).unwrap();
@@ -85,10 +67,10 @@ fn dataset_round_trip_determinism_and_corruption() {
 
     // Same seed: byte-identical files. Another seed: other trajectories.
     let b_dir = tmp.path().join("b");
-    make(&b_dir, 4, 9);
+    write_demos(&b_dir, "picking", 4, 9, 32);
     assert_eq!(files(&a), files(&b_dir));
     let c = tmp.path().join("c");
-    make(&c, 5, 9);
+    write_demos(&c, "picking", 5, 9, 32);
     assert_ne!(read_split(&c, Split::Train).unwrap().joints, train.joints);
 
     // An existing dataset is not overwritten without force, and no temporary is left.

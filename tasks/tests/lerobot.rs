@@ -5,39 +5,20 @@
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
 
 mod common;
-use common::copy_dir;
+use common::{copy_dir, write_demos};
 
-use dpl_sim::render::{Renderer, RendererConfig};
-use dpl_tasks::dataset::{self, DatasetError, Manifest, read_dataset, write_dataset};
+use dpl_tasks::dataset::{DatasetError, read_dataset};
 use dpl_tasks::lerobot::{self, LeRobotError};
 use dpl_tasks::npy;
-use dpl_tasks::{demos, task};
 use std::path::Path;
-
-/// A drawer dataset (its prop state is one value: the scalar-column case) of 6
-/// demonstrations at 24 px (5 train, 1 validation).
-fn make(dir: &Path) {
-    let t = task("drawer").unwrap();
-    let mut renderer = Renderer::new(RendererConfig::default()).unwrap();
-    let demos = demos::generate(t.as_ref(), 6, 2, &mut renderer, 24, |_| {}).unwrap();
-    let manifest = Manifest {
-        task: "drawer".into(),
-        seed: 2,
-        sensor_hz: 50.0,
-        model_hz: 10.0,
-        attention_points: t.attention_points(),
-        generator: dataset::GENERATOR.into(),
-        splits: vec!["train".into(), "validation".into()],
-    };
-    let names: Vec<String> = t.prop_state_names().iter().map(|s| s.to_string()).collect();
-    write_dataset(dir, &manifest, &demos, &names, false).unwrap();
-}
 
 #[test]
 fn export_round_trip_check_and_damage() {
     let tmp = tempfile::tempdir().unwrap();
     let npy_dir = tmp.path().join("npy");
-    make(&npy_dir);
+    // Drawer: its prop state is one value, the scalar-column case; 6 demonstrations at
+    // 24 px are 5 train and 1 validation.
+    write_demos(&npy_dir, "drawer", 2, 6, 24);
     let (manifest, splits) = read_dataset(&npy_dir).unwrap();
     assert_eq!(splits.len(), 2);
 
