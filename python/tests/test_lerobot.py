@@ -201,3 +201,29 @@ def test_lerobot_itself_loads_the_export(export, picking_data, monkeypatch):
     image = (frame["observation.image"].permute(1, 2, 0).numpy() * 255).round()
     assert np.array_equal(image.astype(np.uint8), arrays["images"][0, 0])
     assert np.array_equal(frame["action"][1].numpy(), arrays["commands"][0, 1])
+
+
+def test_the_check_accepts_a_dataset_lerobot_wrote(dpl_bin, tmp_path, monkeypatch):
+    """A third-party dataset: LeRobot's own writer (snappy parquet, the tasks as an unnamed
+    pandas index, two tasks), where LeRobot is installed."""
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    lerobot_dataset = pytest.importorskip("lerobot.datasets.lerobot_dataset")
+    vec = {"dtype": "float32", "shape": (8,), "names": [f"j{i}" for i in range(8)]}
+    features = {"observation.image": {"dtype": "image", "shape": (16, 16, 3),
+                                      "names": ["height", "width", "channels"]},
+                "observation.state": vec, "action": vec}
+    root = tmp_path / "third"
+    ds = lerobot_dataset.LeRobotDataset.create("local/third", fps=10, root=root,
+                                               features=features, use_videos=False)
+    rng = np.random.default_rng(0)
+    for e, task in enumerate(("Open the drawer.", "Open the door.")):
+        for _ in range(4 + e):
+            ds.add_frame({"observation.image": rng.integers(0, 255, (16, 16, 3), dtype=np.uint8),
+                          "observation.state": rng.standard_normal(8).astype(np.float32),
+                          "action": rng.standard_normal(8).astype(np.float32), "task": task})
+        ds.save_episode()
+    if hasattr(ds, "finalize"):
+        ds.finalize()
+    report = json.loads(run(dpl_bin, "export", "--check", str(root), "--json"))
+    assert report[0]["episodes"] == 2 and report[0]["frames"] == 9
+    assert sorted(report[0]["tasks"]) == ["Open the door.", "Open the drawer."]

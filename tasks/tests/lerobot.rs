@@ -80,6 +80,51 @@ fn export_round_trip_check_and_damage() {
     assert_eq!(leftovers, 0);
 
     damage(tmp.path(), &out);
+    pandas_written_tasks(tmp.path(), &out);
+}
+
+/// Regression: LeRobot's own writer (pandas) stores the task strings as an unnamed index
+/// (`__index_level_0__`, `large_string`) in a snappy-compressed file; the validator refused
+/// it (codec not built, index column name hard-coded). A task column that is not the index
+/// is still refused.
+fn pandas_written_tasks(tmp: &Path, good: &Path) {
+    use arrow_array::{ArrayRef, Int64Array, LargeStringArray, RecordBatch};
+    use arrow_schema::{DataType, Field, Schema};
+    use std::sync::Arc;
+    let write = |dir: &Path, index: &str| {
+        let pandas =
+            format!(r#"{{"index_columns": [{index}], "columns": [{{"name": "task_index"}}]}}"#);
+        let schema = Arc::new(Schema::new_with_metadata(
+            vec![
+                Field::new("task_index", DataType::Int64, true),
+                Field::new("__index_level_0__", DataType::LargeUtf8, true),
+            ],
+            std::collections::HashMap::from([("pandas".to_string(), pandas)]),
+        ));
+        let columns: Vec<ArrayRef> = vec![
+            Arc::new(Int64Array::from(vec![0])),
+            Arc::new(LargeStringArray::from(vec!["Open the drawer."])),
+        ];
+        let batch = RecordBatch::try_new(schema.clone(), columns).unwrap();
+        let props = parquet::file::properties::WriterProperties::builder()
+            .set_compression(parquet::basic::Compression::SNAPPY)
+            .build();
+        let file = std::fs::File::create(dir.join("meta/tasks.parquet")).unwrap();
+        let mut w = parquet::arrow::ArrowWriter::try_new(file, schema, Some(props)).unwrap();
+        w.write(&batch).unwrap();
+        w.close().unwrap();
+    };
+    let d = tmp.join("pandas-tasks");
+    copy_dir(good, &d);
+    write(&d, r#""__index_level_0__""#);
+    let reports = lerobot::check(&d).unwrap();
+    assert_eq!(reports[0].tasks, vec!["Open the drawer.".to_string()]);
+    write(
+        &d,
+        r#"{"kind": "range", "name": null, "start": 0, "stop": 1, "step": 1}"#,
+    );
+    let err = lerobot::check(&d).unwrap_err().to_string();
+    assert!(err.contains("must be the pandas index"), "{err}");
 }
 
 /// Damaged copies of the export at `good`, each with the words its error must contain.

@@ -193,16 +193,18 @@ fn load_tasks(dir: &Path, total: usize) -> Result<Vec<String>, LeRobotError> {
         .metadata("pandas")
         .and_then(|m| serde_json::from_str(m).ok())
         .unwrap_or(Value::Null);
-    if pandas["index_columns"] != serde_json::json!(["task"]) {
+    // The task strings are the pandas index: a named column (`task`, as we write it) or an
+    // unnamed one (`__index_level_0__`, as pandas writes LeRobot's own).
+    let Some(column) = pandas["index_columns"][0].as_str() else {
         return Err(invalid(
             &path,
             "the task strings must be the pandas index (`index_columns: [\"task\"]` in the \
              pandas metadata); LeRobot reads them as numbers otherwise"
                 .into(),
         ));
-    }
+    };
     let index = table.i64s("task_index")?;
-    let tasks = table.strings("task")?;
+    let tasks = table.strings(column)?;
     if tasks.len() != total {
         return Err(invalid(
             &path,

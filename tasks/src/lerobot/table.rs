@@ -89,6 +89,18 @@ pub(super) fn images(name: &str, png: &[Vec<u8>]) -> Column {
     (name.into(), Arc::new(array))
 }
 
+/// The values of a `string` or `large_string` array (`None`: another type); nulls read as
+/// empty strings.
+fn text(a: &dyn Array) -> Option<Vec<String>> {
+    let owned = |v: Option<&str>| v.unwrap_or_default().to_string();
+    a.as_string_opt::<i32>()
+        .map(|s| s.iter().map(owned).collect())
+        .or_else(|| {
+            a.as_string_opt::<i64>()
+                .map(|s| s.iter().map(owned).collect())
+        })
+}
+
 /// Writes `columns` as one parquet file at `path` with `metadata` (`pandas`, `huggingface`)
 /// both in the arrow schema (where pyarrow looks, its `ARROW:schema` entry) and as the
 /// file's key-value metadata (where other parquet readers look).
@@ -140,7 +152,7 @@ pub(super) struct Table {
     pub path: PathBuf,
     /// Its rows, in batches.
     batches: Vec<RecordBatch>,
-    /// The file's key-value metadata.
+    /// The file's key-value metadata and its arrow schema's.
     pub metadata: Vec<(String, String)>,
 }
 
@@ -153,7 +165,8 @@ impl Table {
         };
         let file = std::fs::File::open(path).map_err(super::io(path))?;
         let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(parquet)?;
-        let metadata = builder
+        // The file's key-value metadata, then what only the arrow schema carries.
+        let mut metadata: Vec<(String, String)> = builder
             .metadata()
             .file_metadata()
             .key_value_metadata()
@@ -163,6 +176,11 @@ impl Table {
                     .collect()
             })
             .unwrap_or_default();
+        for (k, v) in builder.schema().metadata() {
+            if !metadata.iter().any(|(key, _)| key == k) {
+                metadata.push((k.clone(), v.clone()));
+            }
+        }
         let batches = builder
             .build()
             .map_err(parquet)?
@@ -261,31 +279,23 @@ impl Table {
         Ok(parts.concat())
     }
 
-    /// A `string` column.
+    /// A `string` or `large_string` column.
     pub fn strings(&self, name: &str) -> Result<Vec<String>, LeRobotError> {
-        let parts = self.each(name, "string", |c| c.as_string_opt::<i32>())?;
-        Ok(parts
-            .iter()
-            .flat_map(|a| a.iter().map(|s| s.unwrap_or_default().to_string()))
-            .collect())
+        let parts = self.each(name, "string", |c| text(c.as_ref()))?;
+        Ok(parts.concat())
     }
 
     /// A column of lists of strings.
     pub fn string_lists(&self, name: &str) -> Result<Vec<Vec<String>>, LeRobotError> {
         let parts = self.each(name, "list<string>", |c| {
             let list = c.as_list_opt::<i32>()?;
-            list.values().as_string_opt::<i32>()?;
+            text(list.values().as_ref())?;
             Some(list)
         })?;
         let mut out = Vec::new();
         for list in parts {
             for row in list.iter() {
-                let strings = row.as_ref().and_then(|r| r.as_string_opt::<i32>());
-                out.push(strings.map_or_else(Vec::new, |s| {
-                    s.iter()
-                        .map(|v| v.unwrap_or_default().to_string())
-                        .collect()
-                }));
+                out.push(row.and_then(|r| text(r.as_ref())).unwrap_or_default());
             }
         }
         Ok(out)
