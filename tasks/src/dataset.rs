@@ -237,22 +237,6 @@ pub enum SplitArray {
     },
 }
 
-impl SplitArray {
-    /// The file stem.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Self::U8 { name, .. } | Self::F32 { name, .. } => name,
-        }
-    }
-
-    /// The shape.
-    pub fn shape(&self) -> &[usize] {
-        match self {
-            Self::U8 { shape, .. } | Self::F32 { shape, .. } => shape,
-        }
-    }
-}
-
 /// A split in memory: exactly the arrays and the manifest [`write_dataset`] stores in the
 /// split's directory.
 #[derive(Debug, Clone, PartialEq)]
@@ -550,6 +534,10 @@ pub struct SplitData {
     pub commands: Vec<f32>,
     /// `[N, T, 8]` torques.
     pub torques: Vec<f32>,
+    /// `[N, T, 7]` TCP poses.
+    pub tcp: Vec<f32>,
+    /// `[N, T, P]` prop states.
+    pub props: Vec<f32>,
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, DatasetError> {
@@ -628,20 +616,22 @@ pub fn read_split(dir: &Path, split: Split) -> Result<SplitData, DatasetError> {
     let joints = floats("joints.npy", 8)?;
     let commands = floats("commands.npy", 8)?;
     let torques = floats("torques.npy", 8)?;
-    floats("tcp.npy", 7)?;
-    floats("props.npy", manifest.prop_names.len())?;
+    let tcp = floats("tcp.npy", 7)?;
+    let props = floats("props.npy", manifest.prop_names.len())?;
     Ok(SplitData {
         manifest,
         images,
         joints,
         commands,
         torques,
+        tcp,
+        props,
     })
 }
 
 /// Reads a whole dataset back into memory: its manifest and every split it names, each
-/// validated by [`read_split`] and with all its arrays (both rates), exactly as
-/// [`split_arrays`] made them.
+/// validated by [`read_split`] (the model rate) and with the sensor-rate arrays beside, exactly
+/// as [`split_arrays`] made them.
 pub fn read_dataset(dir: &Path) -> Result<(Manifest, Vec<SplitArrays>), DatasetError> {
     let manifest = read_manifest(dir)?;
     let mut splits = Vec::new();
@@ -653,29 +643,38 @@ pub fn read_dataset(dir: &Path) -> Result<(Manifest, Vec<SplitArrays>), DatasetE
         let m = data.manifest;
         let split_dir = dir.join(split_name(split));
         let (n, s) = (m.sequences, m.image_size as usize);
+        let widths = [8, 8, 8, 7, m.prop_names.len()];
+        let low = [
+            data.joints,
+            data.commands,
+            data.torques,
+            data.tcp,
+            data.props,
+        ];
         let mut arrays = vec![SplitArray::U8 {
             name: "images",
             shape: vec![n, m.steps, s, s, 3],
             data: data.images,
         }];
-        let widths = [8, 8, 8, 7, m.prop_names.len()];
-        for (names, steps) in [(LOW_DIM, m.steps), (LOW_DIM_50HZ, m.steps_50hz)] {
-            for (name, width) in names.into_iter().zip(widths) {
-                let shape = vec![n, steps, width];
-                let path = split_dir.join(format!("{name}.npy"));
-                let a = npy::read(&path)?;
-                if a.dtype != Dtype::F32 || a.shape != shape {
-                    return Err(DatasetError::Invalid {
-                        path,
-                        problem: format!(
-                            "{:?} {:?}, expected F32 {shape:?} from the manifest",
-                            a.dtype, a.shape
-                        ),
-                    });
-                }
-                let data = a.to_f32();
-                arrays.push(SplitArray::F32 { name, shape, data });
+        for ((name, width), data) in LOW_DIM.into_iter().zip(widths).zip(low) {
+            let shape = vec![n, m.steps, width];
+            arrays.push(SplitArray::F32 { name, shape, data });
+        }
+        for (name, width) in LOW_DIM_50HZ.into_iter().zip(widths) {
+            let shape = vec![n, m.steps_50hz, width];
+            let path = split_dir.join(format!("{name}.npy"));
+            let a = npy::read(&path)?;
+            if a.dtype != Dtype::F32 || a.shape != shape {
+                return Err(DatasetError::Invalid {
+                    path,
+                    problem: format!(
+                        "{:?} {:?}, expected F32 {shape:?} from the manifest",
+                        a.dtype, a.shape
+                    ),
+                });
             }
+            let data = a.to_f32();
+            arrays.push(SplitArray::F32 { name, shape, data });
         }
         splits.push(SplitArrays {
             manifest: m,

@@ -54,6 +54,9 @@ pub struct Root<'a> {
     pub prop_names: &'a [String],
 }
 
+/// Per frame: its index in its episode, its episode, its timestamp.
+type Indices = (Vec<i64>, Vec<i64>, Vec<f32>);
+
 /// A feature's entry of `info.json` (shape `[width]`).
 fn feature(dtype: &str, shape: &[usize], names: Value) -> Value {
     json!({"dtype": dtype, "shape": shape, "names": names})
@@ -89,11 +92,12 @@ impl Root<'_> {
     /// Writes the root at `dir`.
     pub fn write(&self, dir: &Path) -> Result<(), LeRobotError> {
         let features = self.features();
-        self.write_data(dir, &features)?;
+        let indices = self.indices();
+        self.write_data(dir, &features, &indices)?;
         self.write_episodes(dir)?;
         write_tasks(dir, self.instruction)?;
         write_json(&dir.join("meta/info.json"), &self.info(features))?;
-        write_json(&dir.join("meta/stats.json"), &self.stats())
+        write_json(&dir.join("meta/stats.json"), &self.stats(&indices))
     }
 
     fn info(&self, features: Map<String, Value>) -> Value {
@@ -128,8 +132,8 @@ impl Root<'_> {
         })
     }
 
-    /// Frame, episode and global indices and timestamps of every frame.
-    fn indices(&self) -> (Vec<i64>, Vec<i64>, Vec<f32>) {
+    /// Frame and episode indices and timestamps of every frame.
+    fn indices(&self) -> Indices {
         let mut frame = Vec::with_capacity(self.frames.len());
         let mut episode = Vec::with_capacity(self.frames.len());
         let mut time = Vec::with_capacity(self.frames.len());
@@ -143,7 +147,12 @@ impl Root<'_> {
         (frame, episode, time)
     }
 
-    fn write_data(&self, dir: &Path, features: &Map<String, Value>) -> Result<(), LeRobotError> {
+    fn write_data(
+        &self,
+        dir: &Path,
+        features: &Map<String, Value>,
+        (frame, episode, time): &Indices,
+    ) -> Result<(), LeRobotError> {
         let mut columns: Vec<Column> = Vec::new();
         if let Some((size, raw)) = &self.frames.images {
             let path = dir.join(DATA_FILE);
@@ -156,11 +165,10 @@ impl Root<'_> {
         for (key, (width, rows)) in VECTOR_KEYS.iter().zip(&self.frames.vectors) {
             columns.push(vector_column(key, *width, rows.clone()));
         }
-        let (frame, episode, time) = self.indices();
         let n = frame.len() as i64;
-        columns.push(table::f32s("timestamp", time));
-        columns.push(table::i64s("frame_index", frame));
-        columns.push(table::i64s("episode_index", episode));
+        columns.push(table::f32s("timestamp", time.clone()));
+        columns.push(table::i64s("frame_index", frame.clone()));
+        columns.push(table::i64s("episode_index", episode.clone()));
         columns.push(table::i64s("index", (0..n).collect()));
         columns.push(table::i64s("task_index", vec![0; n as usize]));
         let hf = json!({"info": {"features": hf_features(features)}}).to_string();
@@ -216,7 +224,7 @@ impl Root<'_> {
         table::write(&dir.join(EPISODES_FILE), columns, Vec::new())
     }
 
-    fn stats(&self) -> Value {
+    fn stats(&self, (frame, episode, time): &Indices) -> Value {
         let mut out = Map::new();
         if let Some((_, raw)) = &self.frames.images {
             // Per channel, in [0, 1], shaped [3, 1, 1] as LeRobot's image statistics.
@@ -231,13 +239,12 @@ impl Root<'_> {
         for (key, (width, rows)) in VECTOR_KEYS.iter().zip(&self.frames.vectors) {
             out.insert((*key).into(), stats_json(&Stats::of(rows, *width, 1.0)));
         }
-        let (frame, episode, time) = self.indices();
         let index: Vec<f64> = (0..frame.len()).map(|i| i as f64).collect();
         let as_f64 = |v: &[i64]| v.iter().map(|x| *x as f64).collect::<Vec<_>>();
         let scalars = [
             ("timestamp", time.iter().map(|t| f64::from(*t)).collect()),
-            ("frame_index", as_f64(&frame)),
-            ("episode_index", as_f64(&episode)),
+            ("frame_index", as_f64(frame)),
+            ("episode_index", as_f64(episode)),
             ("index", index),
             ("task_index", vec![0.0; frame.len()]),
         ];
