@@ -612,6 +612,28 @@ pub fn read_split(dir: &Path, split: Split) -> Result<SplitData, DatasetError> {
             ),
         ));
     }
+    let t50 = manifest.steps_50hz;
+    if manifest.lengths_50hz.len() != n || manifest.lengths_50hz.iter().any(|&l| l == 0 || l > t50)
+    {
+        return Err(invalid(
+            "manifest.json",
+            format!(
+                "lengths_50hz {:?} must be {n} values in 1..={t50}",
+                manifest.lengths_50hz
+            ),
+        ));
+    }
+    let per_sequence = [
+        ("placements", manifest.placements.len()),
+        ("seeds", manifest.seeds.len()),
+        ("success", manifest.success.len()),
+    ];
+    if let Some((field, len)) = per_sequence.iter().find(|(_, len)| *len != n) {
+        return Err(invalid(
+            "manifest.json",
+            format!("`{field}` has {len} entries, expected one per sequence ({n})"),
+        ));
+    }
     let images = load("images.npy", Dtype::U8, &[n, t, s, s, 3])?;
     let joints = floats("joints.npy", 8)?;
     let commands = floats("commands.npy", 8)?;

@@ -81,6 +81,39 @@ fn export_round_trip_check_and_damage() {
 
     damage(tmp.path(), &out);
     pandas_written_tasks(tmp.path(), &out);
+    bad_npy_manifest(tmp.path(), &npy_dir);
+}
+
+/// Regression: an npy split manifest whose 50 Hz lengths overrun the arrays, or whose
+/// per-sequence lists are short, made the export slice out of bounds (a panic); now the
+/// reader names the field.
+fn bad_npy_manifest(tmp: &Path, good: &Path) {
+    let edited = |name: &str, key: &str, value: serde_json::Value, needle: &str| {
+        let d = tmp.join(name);
+        copy_dir(good, &d);
+        let p = d.join("train/manifest.json");
+        let mut m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+        m[key] = value;
+        std::fs::write(&p, m.to_string()).unwrap();
+        let err = read_dataset(&d).unwrap_err().to_string();
+        assert!(
+            err.contains(needle) && err.contains("manifest.json"),
+            "{name}: {err}"
+        );
+    };
+    edited(
+        "long-50hz",
+        "lengths_50hz",
+        vec![100_000; 5].into(),
+        "lengths_50hz",
+    );
+    edited(
+        "short-seeds",
+        "seeds",
+        vec![1].into(),
+        "`seeds` has 1 entries",
+    );
 }
 
 /// Regression: LeRobot's own writer (pandas) stores the task strings as an unnamed index
