@@ -24,6 +24,7 @@ mod servo;
 mod tree;
 mod urdf;
 mod visuals;
+pub mod wrist;
 
 pub use error::{KinematicsError, UrdfError};
 pub use ik::{IkSolution, IkSolver};

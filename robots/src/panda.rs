@@ -2,9 +2,11 @@
 //!
 //! Sensing follows the paper's four modalities besides the image: measured joint angles
 //! (7 arm joints + gripper width), commanded joint angles (7 + commanded width) and joint
-//! torques (7 + grip force), sampled at the world clock's sensor instants. Torques are
+//! torques (7 + grip force), sampled at the world clock's sensor instants, and the wrist
+//! force/torque sensor's 6-axis wrench ([`crate::wrist`]). Torques and the wrench are
 //! averaged over the sensor period (a box anti-aliasing filter over the physics steps).
 
+use crate::wrist::{WRENCH_DOF, WristSensor};
 use crate::{
     Chain, InsertOptions, JointServo, KinematicsError, RobotHandle, ServoGains, UrdfError,
     UrdfModel,
@@ -36,8 +38,11 @@ pub const FINGER_JOINTS: [&str; 2] = ["panda_finger_joint1", "panda_finger_joint
 /// The tool centre point between the fingertips.
 pub const TCP_FRAME: &str = "panda_tcp";
 
-/// The hand frame.
+/// The hand frame (also the wrist force/torque sensor's frame).
 pub const HAND_FRAME: &str = "panda_hand";
+
+/// The links beyond the wrist sensor, whose contacts it reads.
+pub const SENSED_LINKS: [&str; 3] = ["panda_hand", "panda_leftfinger", "panda_rightfinger"];
 
 /// The common "ready" pose: (0, −π/4, 0, −3π/4, 0, π/2, π/4).
 pub const READY: [f64; 7] = [
@@ -171,6 +176,9 @@ pub struct PandaSensors {
     /// Joint torques (N·m), averaged over the sensor period, and grip force (N, positive
     /// when squeezing: the mean closing force of the two fingers).
     pub torques: [f64; DOF],
+    /// The wrist force/torque sensor's wrench (fx fy fz N, tx ty tz N·m, in the hand
+    /// frame; see [`crate::wrist`]), averaged over the sensor period.
+    pub wrench: [f64; WRENCH_DOF],
 }
 
 /// A Panda in a world, servoed in joint space.
@@ -184,6 +192,10 @@ pub struct Panda {
     width_command: f64,
     torque_sum: [f64; DOF],
     torque_steps: u32,
+    wrist: WristSensor,
+    hand_chain: Chain,
+    step_wrench: [f64; WRENCH_DOF],
+    wrench_sum: [f64; WRENCH_DOF],
     latest: Option<PandaSensors>,
 }
 
@@ -199,6 +211,7 @@ impl Panda {
     ) -> Result<Self, PandaError> {
         let tree = model.tree().clone();
         let tcp_chain = tree.chain_to(TCP_FRAME)?;
+        let hand_chain = tree.chain_to(HAND_FRAME)?;
         tree.check_chain_q(&tcp_chain, q0)?;
         if !width.is_finite() {
             return Err(PandaError::BadWidth(width));
@@ -230,6 +243,7 @@ impl Panda {
             })
             .collect();
         let servo = JointServo::new(world.physics_mut(), servoed);
+        let wrist = WristSensor::new(&robot, &SENSED_LINKS);
         Ok(Self {
             robot,
             servo,
@@ -239,6 +253,10 @@ impl Panda {
             width_command: width,
             torque_sum: [0.0; DOF],
             torque_steps: 0,
+            wrist,
+            hand_chain,
+            step_wrench: [0.0; WRENCH_DOF],
+            wrench_sum: [0.0; WRENCH_DOF],
             latest: None,
         })
     }
@@ -314,6 +332,18 @@ impl Panda {
         t
     }
 
+    /// The wrist wrench of the last physics step (not averaged), as in [`PandaSensors`].
+    pub fn step_wrench(&self) -> [f64; WRENCH_DOF] {
+        self.step_wrench
+    }
+
+    /// Pose of the wrist sensor's frame (the hand frame) in the world, from the measured
+    /// joints.
+    pub fn sensor_pose(&self) -> Isometry3<f64> {
+        let m = self.measured();
+        self.base_pose * self.tree.chain_fk(&self.hand_chain, &m[..7])
+    }
+
     /// The latest 50 Hz sensor sample (`None` before the first sensor instant).
     pub fn sensors(&self) -> Option<&PandaSensors> {
         self.latest.as_ref()
@@ -361,6 +391,10 @@ impl Controller for Panda {
         for (s, v) in self.torque_sum.iter_mut().zip(t) {
             *s += v;
         }
+        self.step_wrench = self.wrist.read(physics, &self.sensor_pose(), dt);
+        for (s, v) in self.wrench_sum.iter_mut().zip(self.step_wrench) {
+            *s += v;
+        }
         self.torque_steps += 1;
         if tick.sensor {
             let n = f64::from(self.torque_steps.max(1));
@@ -369,8 +403,10 @@ impl Controller for Panda {
                 measured: self.measured(),
                 commanded: self.commanded(),
                 torques: self.torque_sum.map(|s| s / n),
+                wrench: self.wrench_sum.map(|s| s / n),
             });
             self.torque_sum = [0.0; DOF];
+            self.wrench_sum = [0.0; WRENCH_DOF];
             self.torque_steps = 0;
         }
     }
