@@ -98,7 +98,7 @@ fn golden_panda_pose_birdseye_with_cube() {
 }
 
 /// A tile of a tiled render is byte for byte the single-camera frame of its scene, at any
-/// position among any other tiles: the three task scenes at distinct placements and the
+/// position among any other tiles: the task scenes at distinct placements and the
 /// golden scenes, rendered alone, tiled, tiled in reverse and as a subset.
 #[test]
 fn golden_tiles_are_the_single_camera_frames() {
@@ -114,6 +114,7 @@ fn golden_tiles_are_the_single_camera_frames() {
         scenes.push((scene.world, task.camera(64)));
     }
     let (ready, _) = panda_on_table(&panda::READY).unwrap();
+    let ready_at = scenes.len();
     scenes.push((ready, CameraKind::Task.camera(64)));
     let (mut posed, _) = panda_on_table(&POSE).unwrap();
     with_red_cube(&mut posed);
@@ -123,7 +124,7 @@ fn golden_tiles_are_the_single_camera_frames() {
         .iter()
         .map(|(w, c)| r.render(w, c).unwrap())
         .collect();
-    check_golden("panda_ready_task_64.png", &single[3]);
+    check_golden("panda_ready_task_64.png", &single[ready_at]);
     let views: Vec<(&World, &Camera)> = scenes.iter().map(|(w, c)| (w, c)).collect();
     let tiled = r.render_tiles(&views).unwrap();
     let reversed: Vec<_> = views.iter().rev().copied().collect();

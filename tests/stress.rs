@@ -1,5 +1,6 @@
-//! `dpl stress`: a bounded run of the scripted demonstrator over all three tasks (20
-//! randomised episodes each, every one a success; the 3,000-episode run of
+//! `dpl stress`: a bounded run of the scripted demonstrator over every task (20
+//! randomised episodes each, every one of the paper's three tasks a success, insertion's
+//! failures in its own classes; the 3,000-episode run of
 //! `docs/evaluation.md` is a measurement), exact replay of an episode from its seed,
 //! independence of the thread count, faults that end only their episode, and Ctrl-C.
 
@@ -53,16 +54,28 @@ fn bounded_scripted_stress_run_from_the_command_line() {
     ]);
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    assert_eq!(v["episodes"], 60, "{v}");
+    assert_eq!(v["episodes"], 80, "{v}");
     assert_eq!(v["panics"], 0);
     assert_eq!(v["nan"], 0);
     assert_eq!(v["interrupted"], false);
-    // The scripted demonstrator succeeds in every one of these 60 randomised episodes (the
-    // README's 9,000-episode run is a measurement; this is what CI guarantees).
-    assert_eq!(v["successes"], 60, "{out}");
-    assert_eq!(v["success_rate"], 1.0);
-    assert_eq!(v["failures"], serde_json::json!({}), "{out}");
+    // The scripted demonstrator succeeds in every one of the paper's tasks' 60 randomised
+    // episodes (the README's 9,000-episode run is a measurement; this is what CI
+    // guarantees). The force-guided insertion under the same variation (friction, mass,
+    // yaw) jams now and then: 18 of these 20 succeeded on EPYC-AVX2.
     for task in ["picking", "drawer", "door"] {
+        assert_eq!(v["tasks"][task]["successes"], 20, "{task}: {out}");
+    }
+    assert!(
+        v["tasks"]["insertion"]["successes"].as_u64().unwrap() >= 16,
+        "{out}"
+    );
+    for class in v["failures"].as_object().unwrap().keys() {
+        assert!(
+            ["jammed", "missed-hole", "dropped-peg"].contains(&class.as_str()),
+            "{class}: {out}"
+        );
+    }
+    for task in ["picking", "drawer", "door", "insertion"] {
         assert_eq!(v["tasks"][task]["episodes"], 20, "{task}");
         let png = image::open(maps.join(format!("stress_{task}.png"))).unwrap();
         assert!(png.width() > 200 && png.height() > 200);

@@ -2,6 +2,7 @@
 //! rate: the task-camera image, the Panda's three joint modalities, the TCP pose and the
 //! prop state, all sampled at the same instants.
 
+use crate::demonstrator::{Demonstrator, Replay};
 use crate::{
     EpisodeMonitor, FailureKind, Placement, PropVariation, Task, TaskError, TaskScene, Trajectory,
 };
@@ -108,6 +109,9 @@ pub struct DemoOptions<'a> {
     pub settle: f64,
     /// Physical variation applied to the props after the scene is built.
     pub variation: PropVariation,
+    /// Whether a demonstrator that reacts to the wrist force sensor may use it (insertion);
+    /// off, it plays its plan open loop. Scripted tasks ignore it.
+    pub force_feedback: bool,
 }
 
 impl Default for DemoOptions<'_> {
@@ -117,8 +121,34 @@ impl Default for DemoOptions<'_> {
             image_size: 64,
             settle: 0.3,
             variation: PropVariation::default(),
+            force_feedback: true,
         }
     }
+}
+
+/// The demonstrator of a built scene: the task's own reactive one where it has one (and
+/// `force_feedback` lets it sense), else its script sampled at the sensor rate.
+pub fn demonstrator(
+    task: &dyn Task,
+    scene: &TaskScene,
+    rng: &mut ChaCha8Rng,
+    force_feedback: bool,
+) -> Result<Box<dyn Demonstrator>, TaskError> {
+    if force_feedback && let Some(d) = task.reactive(scene, rng)? {
+        return Ok(d);
+    }
+    let script = task.script(scene, rng)?;
+    let tree = scene.panda.tree();
+    let chain = tree
+        .chain_to(panda::TCP_FRAME)
+        .map_err(|source| TaskError::Unreachable {
+            task: task.name(),
+            via: "tcp chain".into(),
+            source,
+        })?;
+    let dt = scene.world.dt() * scene.world.clock().steps_per_sensor() as f64;
+    let traj: Trajectory = script.sample(task.name(), tree, &chain, dt)?;
+    Ok(Box::new(Replay(traj)))
 }
 
 /// Builds the task at `placement`, scripts a demonstration from `seed`, plays it through
@@ -132,18 +162,8 @@ pub fn run_demo(
     let mut scene = task.build(placement, seed)?;
     options.variation.apply(&mut scene)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let script = task.script(&scene, &mut rng)?;
-    let model_tree = scene.panda.tree().clone();
-    let chain = model_tree
-        .chain_to(panda::TCP_FRAME)
-        .map_err(|source| TaskError::Unreachable {
-            task: task.name(),
-            via: "tcp chain".into(),
-            source,
-        })?;
     let sensor_dt = scene.world.dt() * scene.world.clock().steps_per_sensor() as f64;
-    let traj: Trajectory = script.sample(task.name(), &model_tree, &chain, sensor_dt)?;
-    let end = (traj.duration() + options.settle).min(task.time_limit());
+    let mut demonstrator = demonstrator(task, &scene, &mut rng, options.force_feedback)?;
     let camera = task.camera(options.image_size);
     // Images at the model rate (control instants), the other modalities at the sensor rate.
     let image_stride = scene.world.clock().sensors_per_control() as usize;
@@ -195,8 +215,13 @@ pub fn run_demo(
     };
     record(&scene, &mut rec, &mut options.renderer)?;
     monitor.observe(task, &scene);
-    while scene.world.time() < end - 1e-9 {
-        let (q, w) = traj.at(scene.world.time());
+    let end = |d: &dyn Demonstrator| {
+        d.finished_at().map_or(task.time_limit(), |t| {
+            (t + options.settle).min(task.time_limit())
+        })
+    };
+    while scene.world.time() < end(demonstrator.as_ref()) - 1e-9 {
+        let (q, w) = demonstrator.command(&scene)?;
         scene
             .panda
             .command_joints(&q)
@@ -214,6 +239,10 @@ pub fn run_demo(
             }
             record(&scene, &mut rec, &mut options.renderer)?;
             monitor.observe(task, &scene);
+            if monitor.over_force(task) {
+                failure = Some(monitor.classify(task));
+                break;
+            }
         }
     }
     let success = failure.is_none() && task.success(&scene);

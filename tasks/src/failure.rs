@@ -25,6 +25,12 @@ pub enum FailureKind {
     NanOutput,
     /// The scripted demonstrator's inverse kinematics found no solution.
     IkFailure,
+    /// Insertion: the peg entered the chamfer or the hole and stuck there.
+    Jammed,
+    /// Insertion: the peg never reached the hole.
+    MissedHole,
+    /// Insertion: the peg left the fingers.
+    DroppedPeg,
     /// The episode stopped on another error (its message is kept with the episode).
     Error,
     /// The episode panicked (its message is kept with the episode).
@@ -33,10 +39,13 @@ pub enum FailureKind {
 
 impl FailureKind {
     /// Every kind, in report order.
-    pub const ALL: [FailureKind; 10] = [
+    pub const ALL: [FailureKind; 13] = [
         Self::MissedGrasp,
         Self::SlipDrop,
         Self::HandleMiss,
+        Self::Jammed,
+        Self::MissedHole,
+        Self::DroppedPeg,
         Self::Timeout,
         Self::JointLimit,
         Self::BlowUp,
@@ -57,6 +66,9 @@ impl FailureKind {
             Self::BlowUp => "blow-up",
             Self::NanOutput => "nan-output",
             Self::IkFailure => "ik-failure",
+            Self::Jammed => "jammed",
+            Self::MissedHole => "missed-hole",
+            Self::DroppedPeg => "dropped-peg",
             Self::Error => "error",
             Self::Panic => "panic",
         }
@@ -88,6 +100,8 @@ pub struct EpisodeMonitor {
     pub joint_limit_hit: bool,
     /// The largest task progress seen.
     pub peak_progress: f64,
+    /// The largest force the wrist sensor read at a sensor sample (N).
+    pub peak_force: f64,
     /// The arm joints' limits, read from the robot at the first sample.
     arm_limits: Vec<(f64, f64)>,
 }
@@ -115,6 +129,10 @@ impl EpisodeMonitor {
                 })
                 .collect();
         }
+        if let Some(s) = scene.panda.sensors() {
+            let f = (s.wrench[0].powi(2) + s.wrench[1].powi(2) + s.wrench[2].powi(2)).sqrt();
+            self.peak_force = self.peak_force.max(f);
+        }
         let q = scene.panda.measured();
         for (&v, &(lower, upper)) in q.iter().zip(&self.arm_limits) {
             if v <= lower + JOINT_LIMIT_MARGIN || v >= upper - JOINT_LIMIT_MARGIN {
@@ -123,10 +141,19 @@ impl EpisodeMonitor {
         }
     }
 
+    /// Whether the wrist force went past the task's [`Task::force_limit`]: the episode
+    /// stops there, failed.
+    pub fn over_force(&self, task: &dyn Task) -> bool {
+        task.force_limit()
+            .is_some_and(|limit| self.peak_force > limit)
+    }
+
     /// The failure class of an episode that ran to its end without success.
     pub fn classify(&self, task: &dyn Task) -> FailureKind {
         if self.joint_limit_hit {
             FailureKind::JointLimit
+        } else if let Some(kind) = task.classify(self) {
+            kind
         } else if !self.ever_engaged {
             task.miss()
         } else if !self.engaged {

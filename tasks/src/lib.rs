@@ -10,6 +10,7 @@
 //! joins them into the [`Task`] implementation.
 
 pub mod dataset;
+pub mod demonstrator;
 pub mod demos;
 mod episode;
 mod error;
@@ -24,9 +25,11 @@ mod task;
 
 pub mod door;
 pub mod drawer;
+pub mod insertion;
 pub mod picking;
 
-pub use episode::{DemoOptions, Outcome, Recording, run_demo};
+pub use demonstrator::{Demonstrator, Replay};
+pub use episode::{DemoOptions, Outcome, Recording, demonstrator, run_demo};
 pub use error::TaskError;
 pub use failure::{EpisodeMonitor, FailureKind};
 pub use placement::{Placement, PlacementError, PlacementSet, Split};

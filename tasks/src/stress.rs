@@ -45,13 +45,14 @@ impl PropVariation {
             )));
         }
         let physics = scene.world.physics_mut();
-        let robot = &scene.props.robot;
-        robot.scale_contact_friction(physics, self.friction);
-        robot.scale_mass(physics, self.mass);
-        for j in &robot.joints {
-            let f = j.friction(physics);
-            if f.is_finite() {
-                j.set_friction(physics, f * self.friction);
+        for robot in scene.props.all() {
+            robot.scale_contact_friction(physics, self.friction);
+            robot.scale_mass(physics, self.mass);
+            for j in &robot.joints {
+                let f = j.friction(physics);
+                if f.is_finite() {
+                    j.set_friction(physics, f * self.friction);
+                }
             }
         }
         Ok(())

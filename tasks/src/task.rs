@@ -1,6 +1,7 @@
 //! The [`Task`] trait, the scene every task builds on, and the task registry.
 
-use crate::{FailureKind, Placement, PlacementSet, Script, TaskError};
+use crate::demonstrator::Demonstrator;
+use crate::{EpisodeMonitor, FailureKind, Placement, PlacementSet, Script, TaskError};
 use dpl_robots::panda::{self, Panda, PandaConfig};
 use dpl_robots::{InsertOptions, JointHandle, PackagePath, RobotHandle, UrdfModel, from_pose};
 use dpl_sim::rapier3d::prelude::RigidBodyHandle;
@@ -41,6 +42,15 @@ pub struct Props {
     pub joint: Option<JointHandle>,
     /// Pose of the prop's frame in the world.
     pub frame: Isometry3<f64>,
+    /// Further props (the insertion's peg beside its jig).
+    pub extra: Vec<RobotHandle>,
+}
+
+impl Props {
+    /// Every prop: the main one, then the extra ones.
+    pub fn all(&self) -> impl Iterator<Item = &RobotHandle> {
+        std::iter::once(&self.robot).chain(&self.extra)
+    }
 }
 
 /// A built task scene: the world, the Panda on its table, and the props.
@@ -59,6 +69,16 @@ pub struct TaskScene {
 impl TaskScene {
     /// The table, the Panda at the ready pose with the gripper open, and nothing else.
     pub fn base(seed: u64) -> Result<(World, Panda), TaskError> {
+        Self::base_with(seed, panda::MAX_WIDTH, &PandaConfig::default())
+    }
+
+    /// [`TaskScene::base`] with the gripper opened to `width` (m) at the start and the
+    /// Panda's servo settings `config`.
+    pub fn base_with(
+        seed: u64,
+        width: f64,
+        config: &PandaConfig,
+    ) -> Result<(World, Panda), TaskError> {
         let mut world = WorldBuilder::new().seed(seed).build()?;
         let table = embedded_model("table.urdf", TABLE_URDF)?
             .insert(&mut world, &InsertOptions::default())?;
@@ -66,13 +86,7 @@ impl TaskScene {
             world.visuals_mut().set_body_material(body, TABLE_MATERIAL);
         }
         let model = panda::model()?;
-        let panda = Panda::spawn(
-            &mut world,
-            &model,
-            &PandaConfig::default(),
-            &panda::READY,
-            panda::MAX_WIDTH,
-        )?;
+        let panda = Panda::spawn(&mut world, &model, config, &panda::READY, width)?;
         Ok((world, panda))
     }
 
@@ -137,6 +151,7 @@ pub fn articulated_scene(
             object: None,
             joint,
             frame,
+            extra: Vec::new(),
         },
         placement: *placement,
     })
@@ -202,7 +217,20 @@ pub trait Task: std::fmt::Debug + Send + Sync {
     /// Builds the scene with the props at `placement`.
     fn build(&self, placement: &Placement, seed: u64) -> Result<TaskScene, TaskError>;
     /// The scripted demonstration for a built scene, with human-like variability from `rng`.
+    /// A task with a [`Task::reactive`] demonstrator gives its plan here: what the teacher
+    /// does open loop, without feeling the contact.
     fn script(&self, scene: &TaskScene, rng: &mut ChaCha8Rng) -> Result<Script, TaskError>;
+    /// A demonstrator that senses while it acts (insertion's force-guided search), drawing
+    /// its variability from `rng` as [`Task::script`] would; `None` (the default): the
+    /// script is played.
+    fn reactive(
+        &self,
+        scene: &TaskScene,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Option<Box<dyn Demonstrator>>, TaskError> {
+        let _ = (scene, rng);
+        Ok(None)
+    }
     /// The prop state recorded with every sample (object pose, drawer travel, door angle).
     fn prop_state(&self, scene: &TaskScene) -> Vec<f64>;
     /// Task progress in the task's unit (lift height m, drawer travel m, door angle rad).
@@ -220,6 +248,19 @@ pub trait Task: std::fmt::Debug + Send + Sync {
     fn miss(&self) -> FailureKind {
         FailureKind::HandleMiss
     }
+    /// The wrist force (N) past which an episode stops, failed (insertion: the force at
+    /// which a Panda's collision reflex would stop it, and a jig part would be damaged);
+    /// `None` (the default): no limit.
+    fn force_limit(&self) -> Option<f64> {
+        None
+    }
+    /// The task's own failure classes for a failed episode that hit no joint limit (the
+    /// insertion's jammed / missed hole / dropped peg); `None` (the default): the generic
+    /// classes of [`EpisodeMonitor::classify`].
+    fn classify(&self, monitor: &EpisodeMonitor) -> Option<FailureKind> {
+        let _ = monitor;
+        None
+    }
 }
 
 /// Distance from the TCP within which the hand counts as holding a handle or object (m).
@@ -233,20 +274,22 @@ pub fn holds(scene: &TaskScene, point: &nalgebra::Point3<f64>) -> bool {
     closed && (tcp - point.coords).norm() < ENGAGE_DISTANCE
 }
 
-/// Every task, in the paper's order, as statics (for holders that outlive any scope, such
+/// Every task — the paper's three in its order, then insertion — as statics (for holders that outlive any scope, such
 /// as a Python environment).
-pub static TASKS: [&'static dyn Task; 3] = [
+pub static TASKS: [&'static dyn Task; 4] = [
     &crate::picking::Picking,
     &crate::drawer::Drawer,
     &crate::door::Door,
+    &crate::insertion::Insertion,
 ];
 
-/// Every task, in the paper's order.
+/// Every task: the paper's three in its order, then insertion.
 pub fn tasks() -> Vec<Box<dyn Task>> {
     vec![
         Box::new(crate::picking::Picking),
         Box::new(crate::drawer::Drawer),
         Box::new(crate::door::Door),
+        Box::new(crate::insertion::Insertion),
     ]
 }
 

@@ -184,7 +184,8 @@ impl<'t> Episode<'t> {
     }
 
     /// The episode's end, if it is due at this control instant: the jerk window after a
-    /// success has passed, or the time limit is reached.
+    /// success has passed, the wrist force went past the task's limit before a success,
+    /// or the time limit is reached.
     pub(super) fn due_end(&mut self) -> Option<Ending> {
         let time = self.scene.world.time();
         if self.succeeded.is_none() && self.task.success(&self.scene) {
@@ -193,7 +194,8 @@ impl<'t> Episode<'t> {
         if self.succeeded.is_some() && time >= self.options.jerk_window - 1e-9 {
             return Some(None);
         }
-        if time >= self.task.time_limit() - 1e-9 {
+        let over_force = self.succeeded.is_none() && self.monitor.over_force(self.task);
+        if over_force || time >= self.task.time_limit() - 1e-9 {
             return Some(Some(self.monitor.classify(self.task)));
         }
         None

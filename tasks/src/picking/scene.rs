@@ -24,6 +24,7 @@ pub(super) fn build(placement: &Placement, seed: u64) -> Result<TaskScene, TaskE
             object,
             joint: None,
             frame,
+            extra: Vec::new(),
         },
         placement: *placement,
     })
