@@ -13,8 +13,8 @@ def demos(task, n=24, seed=0, image_size=64):
 
     Returns ``{"manifest": {...}, "train": {...}, "validation": {...}}``; each split holds
     its ``manifest`` and the arrays by file stem: ``images`` uint8 [N, T, S, S, 3] and
-    ``joints``, ``commands``, ``torques`` float32 [N, T, 8], ``tcp`` [N, T, 7], ``props``
-    at the model rate (padded with each sequence's last sample; ``manifest["lengths"]``),
+    ``joints``, ``commands``, ``torques`` float32 [N, T, 8], ``wrench`` [N, T, 6],
+    ``tcp`` [N, T, 7], ``props`` at the model rate (padded with each sequence's last sample; ``manifest["lengths"]``),
     and the same at the sensor rate with the suffix ``_50hz``.
     """
     manifest, splits = _core.demos(task, int(n), int(seed), int(image_size))

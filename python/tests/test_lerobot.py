@@ -15,7 +15,8 @@ import pytest
 from conftest import run
 
 VECTORS = {"observation.state": "joints", "action": "commands",
-           "observation.effort": "torques", "observation.tcp": "tcp",
+           "observation.effort": "torques", "observation.wrench": "wrench",
+           "observation.tcp": "tcp",
            "observation.environment_state": "props"}
 
 

@@ -61,8 +61,8 @@ def test_demos_are_the_arrays_dpl_demos_writes(picking_data):
     for split in ("train", "validation"):
         d = data[split]
         assert d["images"].dtype == np.uint8 and d["images"].shape[2:] == (16, 16, 3)
-        for key in ("images", "joints", "commands", "torques", "tcp", "props",
-                    "joints_50hz", "commands_50hz", "torques_50hz"):
+        for key in ("images", "joints", "commands", "torques", "wrench", "tcp", "props",
+                    "joints_50hz", "commands_50hz", "torques_50hz", "wrench_50hz"):
             on_disk = np.load(picking_data / split / f"{key}.npy")
             assert on_disk.dtype == d[key].dtype and np.array_equal(on_disk, d[key]), (split, key)
         import json

@@ -7,11 +7,12 @@
 //!     joints.npy    f32 [N, T, 8]          measured joints + gripper width
 //!     commands.npy  f32 [N, T, 8]          commanded joints + width
 //!     torques.npy   f32 [N, T, 8]          joint torques + grip force
+//!     wrench.npy    f32 [N, T, 6]          wrist force/torque fx fy fz tx ty tz (hand frame)
 //!     tcp.npy       f32 [N, T, 7]          TCP x y z qw qx qy qz
 //!     props.npy     f32 [N, T, P]          prop state (object pose / drawer travel / door angle)
 //!     *_50hz.npy                           the same low-dimensional arrays at the sensor rate
 //!     manifest.json                        lengths, placements, seeds, success, bounds
-//! DIR/{joint,command,torque,tcp,prop}_bounds.npy
+//! DIR/{joint,command,torque,wrench,tcp,prop}_bounds.npy
 //!                   f32 [2, D]             min row, max row over both splits (eipl's
 //!                                          tutorials normalise with `joint_bounds.npy`)
 //! ```
@@ -192,23 +193,25 @@ fn padded_props(seqs: &[&Vec<Vec<f32>>], steps: usize, width: usize) -> Vec<f32>
 }
 
 /// File stems of the low-dimensional arrays at the model rate, in the order a split stores
-/// them: measured joints, commands, torques, TCP pose, prop state.
-pub const LOW_DIM: [&str; 5] = ["joints", "commands", "torques", "tcp", "props"];
+/// them: measured joints, commands, torques, wrist wrench, TCP pose, prop state.
+pub const LOW_DIM: [&str; 6] = ["joints", "commands", "torques", "wrench", "tcp", "props"];
 
 /// The same arrays at the sensor rate.
-pub const LOW_DIM_50HZ: [&str; 5] = [
+pub const LOW_DIM_50HZ: [&str; 6] = [
     "joints_50hz",
     "commands_50hz",
     "torques_50hz",
+    "wrench_50hz",
     "tcp_50hz",
     "props_50hz",
 ];
 
 /// Stems of the dataset-level bounds files beside the splits, one per entry of [`LOW_DIM`].
-pub const BOUNDS_FILES: [&str; 5] = [
+pub const BOUNDS_FILES: [&str; 6] = [
     "joint_bounds",
     "command_bounds",
     "torque_bounds",
+    "wrench_bounds",
     "tcp_bounds",
     "prop_bounds",
 ];
@@ -359,7 +362,7 @@ pub fn split_arrays(
         data: images,
     }];
     let p = prop_names.len();
-    let rates: [(&[&'static str; 5], Vec<&Recording>, usize); 2] = [
+    let rates: [(&[&'static str; 6], Vec<&Recording>, usize); 2] = [
         (&LOW_DIM, low.iter().collect(), steps),
         (
             &LOW_DIM_50HZ,
@@ -371,14 +374,16 @@ pub fn split_arrays(
         let of = |f: fn(&Recording) -> &Vec<[f32; 8]>| -> Vec<f32> {
             padded(&recs.iter().map(|r| f(r)).collect::<Vec<_>>(), t)
         };
+        let wrench: Vec<_> = recs.iter().map(|r| &r.wrench).collect();
         let tcp: Vec<_> = recs.iter().map(|r| &r.tcp).collect();
         let props: Vec<_> = recs.iter().map(|r| &r.props).collect();
         let f32s = [
             (names[0], vec![n, t, 8], of(|r| &r.joints)),
             (names[1], vec![n, t, 8], of(|r| &r.commands)),
             (names[2], vec![n, t, 8], of(|r| &r.torques)),
-            (names[3], vec![n, t, 7], padded(&tcp, t)),
-            (names[4], vec![n, t, p], padded_props(&props, t, p)),
+            (names[3], vec![n, t, 6], padded(&wrench, t)),
+            (names[4], vec![n, t, 7], padded(&tcp, t)),
+            (names[5], vec![n, t, p], padded_props(&props, t, p)),
         ];
         arrays.extend(f32s.into_iter().map(|(name, shape, data)| SplitArray::F32 {
             name,
@@ -534,6 +539,8 @@ pub struct SplitData {
     pub commands: Vec<f32>,
     /// `[N, T, 8]` torques.
     pub torques: Vec<f32>,
+    /// `[N, T, 6]` wrist wrenches.
+    pub wrench: Vec<f32>,
     /// `[N, T, 7]` TCP poses.
     pub tcp: Vec<f32>,
     /// `[N, T, P]` prop states.
@@ -638,6 +645,7 @@ pub fn read_split(dir: &Path, split: Split) -> Result<SplitData, DatasetError> {
     let joints = floats("joints.npy", 8)?;
     let commands = floats("commands.npy", 8)?;
     let torques = floats("torques.npy", 8)?;
+    let wrench = floats("wrench.npy", 6)?;
     let tcp = floats("tcp.npy", 7)?;
     let props = floats("props.npy", manifest.prop_names.len())?;
     Ok(SplitData {
@@ -646,6 +654,7 @@ pub fn read_split(dir: &Path, split: Split) -> Result<SplitData, DatasetError> {
         joints,
         commands,
         torques,
+        wrench,
         tcp,
         props,
     })
@@ -665,11 +674,12 @@ pub fn read_dataset(dir: &Path) -> Result<(Manifest, Vec<SplitArrays>), DatasetE
         let m = data.manifest;
         let split_dir = dir.join(split_name(split));
         let (n, s) = (m.sequences, m.image_size as usize);
-        let widths = [8, 8, 8, 7, m.prop_names.len()];
+        let widths = [8, 8, 8, 6, 7, m.prop_names.len()];
         let low = [
             data.joints,
             data.commands,
             data.torques,
+            data.wrench,
             data.tcp,
             data.props,
         ];

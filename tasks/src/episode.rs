@@ -1,6 +1,6 @@
 //! Running a scripted demonstration through the physics, and recording it at the sensor
-//! rate: the task-camera image, the Panda's three joint modalities, the TCP pose and the
-//! prop state, all sampled at the same instants.
+//! rate: the task-camera image, the Panda's three joint modalities, the wrist wrench, the
+//! TCP pose and the prop state, all sampled at the same instants.
 
 use crate::demonstrator::{Demonstrator, Replay};
 use crate::{
@@ -29,6 +29,9 @@ pub struct Recording {
     pub commands: Vec<[f32; 8]>,
     /// Joint torques and grip force.
     pub torques: Vec<[f32; 8]>,
+    /// The wrist force/torque sensor's wrench: fx fy fz (N), tx ty tz (N·m) in the hand
+    /// frame ([`dpl_robots::wrist`]).
+    pub wrench: Vec<[f32; 6]>,
     /// TCP pose: x, y, z, qw, qx, qy, qz.
     pub tcp: Vec<[f32; 7]>,
     /// Prop state ([`Task::prop_state`]).
@@ -77,6 +80,7 @@ impl Recording {
             joints: pick(&self.joints),
             commands: pick(&self.commands),
             torques: pick(&self.torques),
+            wrench: keep.iter().map(|&i| self.wrench[i]).collect(),
             tcp: keep.iter().map(|&i| self.tcp[i]).collect(),
             props: keep.iter().map(|&i| self.props[i].clone()).collect(),
         }
@@ -184,17 +188,19 @@ pub fn run_demo(
                   renderer: &mut Option<&mut Renderer>|
      -> Result<(), TaskError> {
         let s = scene.panda.sensors().copied();
-        let (m, c, t) = match s {
-            Some(s) => (s.measured, s.commanded, s.torques),
+        let (m, c, t, w) = match s {
+            Some(s) => (s.measured, s.commanded, s.torques, s.wrench),
             None => (
                 scene.panda.measured(),
                 scene.panda.commanded(),
                 scene.panda.step_torques(),
+                scene.panda.step_wrench(),
             ),
         };
         rec.joints.push(m.map(|v| v as f32));
         rec.commands.push(c.map(|v| v as f32));
         rec.torques.push(t.map(|v| v as f32));
+        rec.wrench.push(w.map(|v| v as f32));
         let p = scene.panda.tcp_pose();
         let (tt, q) = (p.translation.vector, p.rotation);
         rec.tcp

@@ -1,7 +1,10 @@
 //! The insertion task: the force-guided demonstrator on random placements, the same
-//! demonstrations played without feeling, and the failure classes.
+//! demonstrations played without feeling, the failure classes, and the wrench written
+//! into datasets.
 
 #![allow(clippy::unwrap_used)] // Tests unwrap: a failure is the assertion.
+
+mod common;
 
 use dpl_tasks::{DemoOptions, FailureKind, Outcome, Placement, demos, run_demo, task};
 
@@ -88,4 +91,29 @@ fn failures_are_classified() {
     }
     assert!(!t.engaged(&scene));
     assert_eq!(monitor.classify(t.as_ref()), FailureKind::DroppedPeg);
+}
+
+/// An insertion dataset carries the wrist wrench: `wrench.npy` [N, T, 6] at both rates
+/// and its bounds file, read back through the validating reader; the push it records is
+/// the guided insertion's (a few newtons down the tool axis, never the 30 N limit).
+#[test]
+fn datasets_carry_the_wrench() {
+    use dpl_tasks::Split;
+    use dpl_tasks::dataset::{LOW_DIM, read_dataset, read_split};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("insertion");
+    common::write_demos(&dir, "insertion", 2, 2, 16);
+    let train = read_split(&dir, Split::Train).unwrap();
+    let m = &train.manifest;
+    assert_eq!(train.wrench.len(), m.sequences * m.steps * 6);
+    // fz along the tool axis (index 2): the hand pushes the peg down into the jig.
+    let fz = train.wrench.chunks_exact(6).map(|w| w[2]);
+    let peak = fz.fold(f32::NEG_INFINITY, f32::max);
+    assert!(peak > 1.0 && peak < 30.0, "peak push {peak} N");
+    let (_, splits) = read_dataset(&dir).unwrap();
+    assert!(LOW_DIM.contains(&"wrench"));
+    let (shape, _) = splits[0].floats("wrench_50hz").unwrap();
+    assert_eq!(shape, [m.sequences, m.steps_50hz, 6]);
+    let bounds = dpl_tasks::npy::read(&dir.join("wrench_bounds.npy")).unwrap();
+    assert_eq!(bounds.shape, vec![2, 6]);
 }

@@ -17,7 +17,7 @@ pub enum Rate {
 
 impl Rate {
     /// The npy stems of the low-dimensional arrays at this rate.
-    pub fn stems(self) -> [&'static str; 5] {
+    pub fn stems(self) -> [&'static str; 6] {
         match self {
             Self::Model => LOW_DIM,
             Self::Sensor => LOW_DIM_50HZ,

@@ -10,17 +10,18 @@ use serde_json::{Map, Value, json};
 use std::path::Path;
 
 /// The LeRobot key of each low-dimensional stream, in `LOW_DIM` order (joints, commands,
-/// torques, TCP, props).
-pub const VECTOR_KEYS: [&str; 5] = [
+/// torques, wrench, TCP, props).
+pub const VECTOR_KEYS: [&str; 6] = [
     "observation.state",
     "action",
     "observation.effort",
+    "observation.wrench",
     "observation.tcp",
     "observation.environment_state",
 ];
 
 /// The names of each stream's dimensions, in [`VECTOR_KEYS`] order.
-pub fn vector_names(prop_names: &[String]) -> [Vec<String>; 5] {
+pub fn vector_names(prop_names: &[String]) -> [Vec<String>; 6] {
     let joints = |last: &str| {
         let mut v: Vec<String> = dpl_robots::panda::ARM_JOINTS
             .iter()
@@ -34,6 +35,10 @@ pub fn vector_names(prop_names: &[String]) -> [Vec<String>; 5] {
         joints("gripper_width"),
         joints("gripper_width"),
         joints("grip_force"),
+        dpl_robots::wrist::WRENCH_NAMES
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
         tcp.iter().map(|s| s.to_string()).collect(),
         prop_names.to_vec(),
     ]
