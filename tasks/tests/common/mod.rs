@@ -1,5 +1,8 @@
 //! Helpers shared by the dataset tests.
 
+// Each test crate that includes this module uses part of it.
+#![allow(dead_code)]
+
 use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_tasks::dataset::{self, Manifest, split_name, write_dataset};
 use dpl_tasks::{demos, task};
