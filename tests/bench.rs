@@ -123,7 +123,7 @@ fn bench_demos() {
         .iter()
         .map(|r| r["task"].as_str().unwrap())
         .collect();
-    assert_eq!(tasks, ["picking", "drawer", "door"]);
+    assert_eq!(tasks, ["picking", "drawer", "door", "insertion"]);
     for r in results {
         positive(r, "demos_per_minute");
         assert_eq!(r["demos"], 1);

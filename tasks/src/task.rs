@@ -114,6 +114,22 @@ impl TaskScene {
             .map(|b| from_pose(b.position()))
     }
 
+    /// The free object's pose (the cube, the peg): x y z (m) and the quaternion qw qx qy
+    /// qz; NaN without one.
+    pub fn object_pose(&self) -> Vec<f64> {
+        self.props
+            .object
+            .and_then(|b| self.body_pose(b))
+            .map_or_else(
+                || vec![f64::NAN; 7],
+                |p| {
+                    let t = p.translation.vector;
+                    let q = p.rotation;
+                    vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]
+                },
+            )
+    }
+
     /// Position of the articulated joint (m or rad).
     pub fn joint_position(&self) -> f64 {
         self.props

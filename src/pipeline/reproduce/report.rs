@@ -26,6 +26,10 @@ const PAPER_ATTENTION: [[(f64, f64); 3]; 3] = [
     [(0.40, 0.05), (0.71, 0.05), (0.80, 0.05)],
 ];
 
+/// The paper's success of model (iii) inserting part B's dowels on the real robots
+/// (110 of 120, Sec. V), beside the simulated insertion task.
+const PAPER_INSERTION_SUCCESS: f64 = 91.7;
+
 fn paper_index(task: &str) -> Option<usize> {
     ["picking", "drawer", "door"]
         .iter()
@@ -157,6 +161,16 @@ impl Table {
     }
 
     fn paper(self, task: &str, model: Variant) -> String {
+        if task == "insertion" {
+            // The paper's chair assembly (Sec. V): the proposed model (iii) only, the
+            // insertion of part B on the real robots, no jerk or attention figure.
+            return match (self, model) {
+                (Self::Success, Variant::SensoryUnion) => {
+                    format!("{PAPER_INSERTION_SUCCESS:.1} (part B, real robots)")
+                }
+                _ => "–".into(),
+            };
+        }
         let Some(t) = paper_index(task) else {
             return "–".into();
         };

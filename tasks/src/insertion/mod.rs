@@ -116,7 +116,7 @@ impl Task for Insertion {
     }
 
     fn prop_state(&self, scene: &TaskScene) -> Vec<f64> {
-        scene::peg_pose(scene)
+        scene.object_pose()
     }
 
     /// The peg's depth in the hole (m).

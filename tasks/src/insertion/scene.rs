@@ -236,22 +236,6 @@ fn insert(
     Ok(model.insert(world, &options)?)
 }
 
-/// The peg's pose: x y z (m) and the quaternion qw qx qy qz; NaN without a peg.
-pub(super) fn peg_pose(scene: &TaskScene) -> Vec<f64> {
-    scene
-        .props
-        .object
-        .and_then(|b| scene.body_pose(b))
-        .map_or_else(
-            || vec![f64::NAN; 7],
-            |p| {
-                let t = p.translation.vector;
-                let q = p.rotation;
-                vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]
-            },
-        )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

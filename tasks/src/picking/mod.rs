@@ -60,7 +60,7 @@ impl Task for Picking {
     }
 
     fn prop_state(&self, scene: &TaskScene) -> Vec<f64> {
-        scene::cube_pose(scene)
+        scene.object_pose()
     }
 
     /// The cube's lift above the table (m).

@@ -29,19 +29,3 @@ pub(super) fn build(placement: &Placement, seed: u64) -> Result<TaskScene, TaskE
         placement: *placement,
     })
 }
-
-/// The cube's pose: x y z (m) and the quaternion qw qx qy qz; NaN without a cube.
-pub(super) fn cube_pose(scene: &TaskScene) -> Vec<f64> {
-    scene
-        .props
-        .object
-        .and_then(|b| scene.body_pose(b))
-        .map_or_else(
-            || vec![f64::NAN; 7],
-            |p| {
-                let t = p.translation.vector;
-                let q = p.rotation;
-                vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]
-            },
-        )
-}
