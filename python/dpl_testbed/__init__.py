@@ -1,7 +1,7 @@
 """dpl-testbed from Python.
 
-Gymnasium environments of the testbed's three tasks (``dpl/Picking-v0``, ``dpl/Drawer-v0``,
-``dpl/Door-v0``, registered on import), a vector environment whose worlds step in Rust,
+Gymnasium environments of the testbed's tasks (``dpl/Picking-v0``, ``dpl/Drawer-v0``,
+``dpl/Door-v0``, ``dpl/Insertion-v0``, registered on import), a vector environment whose worlds step in Rust,
 the built-in policies (the scripted demonstrator, a trained ``dpl`` run) and the scripted
 demonstrations as numpy arrays.
 

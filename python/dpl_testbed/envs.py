@@ -9,7 +9,8 @@ from . import _core
 from ._arrays import action_bytes, episode_seed, frame, placement, unpack
 
 #: The registered environment id of each task.
-ENV_IDS = {"picking": "dpl/Picking-v0", "drawer": "dpl/Drawer-v0", "door": "dpl/Door-v0"}
+ENV_IDS = {"picking": "dpl/Picking-v0", "drawer": "dpl/Drawer-v0", "door": "dpl/Door-v0",
+           "insertion": "dpl/Insertion-v0"}
 
 #: The keys ``reset(options=...)`` understands.
 RESET_OPTIONS = {"placement"}

@@ -8,7 +8,7 @@ from gymnasium.utils.env_checker import check_env
 
 import dpl_testbed
 
-TASKS = ["picking", "drawer", "door"]
+TASKS = ["picking", "drawer", "door", "insertion"]
 
 
 @pytest.mark.parametrize("task", TASKS)
