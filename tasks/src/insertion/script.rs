@@ -267,18 +267,20 @@ impl Guided {
 
     /// Advances the spiral by `dt` at the plan's speed (restarting it past [`REACH`]).
     fn spiral_step(&mut self, dt: f64) {
-        let (pitch, speed) = self.plan.spiral;
-        let radius = pitch * self.spiral_angle / std::f64::consts::TAU;
-        self.spiral_angle += speed * dt / radius.max(1e-3);
-        if pitch * self.spiral_angle / std::f64::consts::TAU > REACH {
+        self.spiral_angle += self.plan.spiral.1 * dt / self.spiral_radius().max(1e-3);
+        if self.spiral_radius() > REACH {
             self.spiral_angle = 0.0;
         }
     }
 
+    /// The spiral's radius at its angle: a pitch per turn.
+    fn spiral_radius(&self) -> f64 {
+        self.plan.spiral.0 * self.spiral_angle / std::f64::consts::TAU
+    }
+
     /// Where the spiral has taken the target from the believed axis.
     fn spiral_offset(&self) -> Vector2<f64> {
-        let radius = self.plan.spiral.0 * self.spiral_angle / std::f64::consts::TAU;
-        Vector2::new(self.spiral_angle.cos(), self.spiral_angle.sin()) * radius
+        Vector2::new(self.spiral_angle.cos(), self.spiral_angle.sin()) * self.spiral_radius()
     }
 
     /// Yields sideways to the side force the hand feels, the target staying within
