@@ -58,13 +58,14 @@ def placement(p):
 def unpack(out, n, image_size):
     """A core step's bytes as numpy arrays: (observations dict of [n, ...] arrays,
     rewards, terminated, truncated, infos list)."""
-    images, joints, commands, torques, rewards, terminated, truncated, infos = out
+    images, joints, commands, torques, wrench, rewards, terminated, truncated, infos = out
     obs = {}
     if image_size > 0:
         s = image_size
         obs["image"] = np.frombuffer(images, np.uint8).reshape(n, s, s, 3).copy()
     for key, data in (("joints", joints), ("commands", commands), ("torques", torques)):
         obs[key] = np.frombuffer(data, "<f4").reshape(n, 8).astype(np.float32)
+    obs["wrench"] = np.frombuffer(wrench, "<f4").reshape(n, 6).astype(np.float32)
     return (
         obs,
         np.asarray(rewards, np.float64),

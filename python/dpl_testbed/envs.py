@@ -18,13 +18,15 @@ RESET_OPTIONS = {"placement"}
 
 def observation_space(image_size):
     """The observation of one environment: the task camera's image (when ``image_size`` >
-    0) and the measured joints, last command and torques, 8 float32 each (rad and m, N·m
-    and N: the datasets' units)."""
+    0), the measured joints, last command and torques, 8 float32 each (rad and m, N·m
+    and N: the datasets' units), and the wrist force/torque sensor's wrench, 6 float32
+    (fx fy fz N, tx ty tz N·m in the hand frame)."""
     d = {}
     if image_size > 0:
         d["image"] = spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
     for key in ("joints", "commands", "torques"):
         d[key] = spaces.Box(-np.inf, np.inf, (8,), np.float32)
+    d["wrench"] = spaces.Box(-np.inf, np.inf, (6,), np.float32)
     return spaces.Dict(d)
 
 

@@ -98,6 +98,7 @@ type StepOut<'py> = (
     Bound<'py, PyBytes>,
     Bound<'py, PyBytes>,
     Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
     Vec<f64>,
     Vec<bool>,
     Vec<bool>,
@@ -163,7 +164,7 @@ impl PyVecEnv {
 
     /// One step: `actions` is N × 8 float32 (little-endian bytes); `resets[k]`, when not
     /// None, is `(seed, placement)` and resets environment k instead of acting (its action
-    /// is ignored). Returns the images, joints, commands and torques as bytes, then the
+    /// is ignored). Returns the images, joints, commands, torques and wrenches as bytes, then the
     /// rewards, terminated and truncated flags and the info dicts.
     fn step<'py>(
         &self,
@@ -270,6 +271,7 @@ impl PyVecEnv {
             bytes(|o| &o.joints),
             bytes(|o| &o.commands),
             bytes(|o| &o.torques),
+            PyBytes::new(py, &float_bytes(obs().flat_map(|o| o.wrench.iter()))),
             status().map(|s| s.reward).collect(),
             status().map(|s| s.terminated).collect(),
             status().map(|s| s.truncated).collect(),

@@ -20,6 +20,7 @@ def test_check_env_passes(task):
     assert obs["image"].shape == (64, 64, 3) and obs["image"].dtype == np.uint8
     for key in ("joints", "commands", "torques"):
         assert obs[key].shape == (8,) and obs[key].dtype == np.float32
+    assert obs["wrench"].shape == (6,) and obs["wrench"].dtype == np.float32
     assert info["task"] == task and not info["success"] and info["time"] == 0.0
     frame = env.render()
     assert frame.shape == (192, 384, 3) and frame.std() > 0
@@ -112,3 +113,21 @@ def test_a_time_limit_truncates_with_a_failure_class():
     assert info["failure"] in {"missed-grasp", "timeout", "handle-miss"}, info
     assert info["time"] == pytest.approx(env.unwrapped._core.time_limit)
     assert steps == round(env.unwrapped._core.time_limit * 10)
+
+
+def test_the_insertion_env_feels_the_push():
+    """The wrist wrench in the observation: nothing before the peg touches (the hand's own
+    weight is not in it; the peg's 30 g is), a push of newtons along the tool axis (fz)
+    while the scripted demonstration inserts it, which succeeds."""
+    env = gym.make("dpl/Insertion-v0", image_size=0)
+    obs, info = env.reset(seed=3)
+    assert abs(obs["wrench"][2]) < 0.5
+    policy = dpl_testbed.scripted_policy("insertion")
+    policy.reset(info)
+    pushes, done = [], False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy.act(obs))
+        pushes.append(float(obs["wrench"][2]))
+        done = terminated or truncated
+    assert info["success"], info
+    assert 1.0 < max(pushes) < 30.0, max(pushes)

@@ -105,6 +105,9 @@ pub struct Observation {
     pub commands: [f32; 8],
     /// Joint torques (N·m) and grip force (N).
     pub torques: [f32; 8],
+    /// The wrist force/torque sensor's wrench: fx fy fz (N), tx ty tz (N·m) in the hand
+    /// frame.
+    pub wrench: [f32; 6],
 }
 
 /// Why an episode ended.
@@ -332,6 +335,7 @@ impl Env {
     pub fn observation(&self) -> Result<Observation, Error> {
         let running = self.running()?;
         let (joints, commands, torques) = running.episode.observed_signals();
+        let wrench = running.episode.observed_wrench();
         let image = match (&running.views.task, self.options.image_size) {
             (_, 0) => Vec::new(),
             (Some(frame), _) => frame.as_raw().to_vec(),
@@ -346,6 +350,7 @@ impl Env {
             joints,
             commands,
             torques,
+            wrench,
         })
     }
 

@@ -283,6 +283,15 @@ impl<'t> Episode<'t> {
         (m, c, t)
     }
 
+    /// The wrist wrench of the latest sensor sample (the last step's before the first).
+    pub(super) fn observed_wrench(&self) -> [f32; 6] {
+        let panda = &self.scene.panda;
+        panda
+            .sensors()
+            .map_or_else(|| panda.step_wrench(), |s| s.wrench)
+            .map(|x| x as f32)
+    }
+
     fn record_step(&mut self, measured: &[f32; 8], out: &Control) {
         if !out.points_encoded.is_empty() {
             self.record.points.push(out.points_encoded.clone());
