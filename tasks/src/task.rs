@@ -97,9 +97,27 @@ impl TaskScene {
         frame: Isometry3<f64>,
         fixed: bool,
     ) -> Result<RobotHandle, TaskError> {
+        Self::insert_prop_with_friction(
+            world,
+            model,
+            frame,
+            fixed,
+            InsertOptions::default().friction,
+        )
+    }
+
+    /// [`TaskScene::insert_prop`] with the contact friction `friction` on its colliders.
+    pub fn insert_prop_with_friction(
+        world: &mut World,
+        model: &UrdfModel,
+        frame: Isometry3<f64>,
+        fixed: bool,
+        friction: f64,
+    ) -> Result<RobotHandle, TaskError> {
         let options = InsertOptions {
             base_pose: frame,
             fixed_base: fixed,
+            friction,
             ..InsertOptions::default()
         };
         Ok(model.insert(world, &options)?)

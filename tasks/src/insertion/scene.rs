@@ -63,7 +63,8 @@ pub(super) fn build(placement: &Placement, seed: u64) -> Result<TaskScene, TaskE
         placement.yaw,
     );
     let jig = embedded_model("jig.urdf (generated)", &jig_urdf())?;
-    let mut robot = insert(&mut world, &jig, frame, true, JIG_FRICTION)?;
+    let mut robot =
+        TaskScene::insert_prop_with_friction(&mut world, &jig, frame, true, JIG_FRICTION)?;
     attach_jig_collider(&mut world, &mut robot)?;
     let above = GRIP_ABOVE_TCP;
     let tcp = panda.tcp_pose().translation.vector;
@@ -72,7 +73,8 @@ pub(super) fn build(placement: &Placement, seed: u64) -> Result<TaskScene, TaskE
         UnitQuaternion::identity(),
     );
     let peg = embedded_model("peg.urdf", PEG_URDF)?;
-    let peg = insert(&mut world, &peg, peg_frame, false, PEG_FRICTION)?;
+    let peg =
+        TaskScene::insert_prop_with_friction(&mut world, &peg, peg_frame, false, PEG_FRICTION)?;
     prismatic_shaft(&mut world, &peg);
     let object = peg.links.first().and_then(|l| l.body);
     Ok(TaskScene {
@@ -217,23 +219,6 @@ fn prismatic_shaft(world: &mut dpl_sim::World, peg: &dpl_robots::RobotHandle) {
             c.set_shape(shape);
         }
     }
-}
-
-/// Inserts a prop at `frame` with the contact friction `friction` on its colliders.
-fn insert(
-    world: &mut dpl_sim::World,
-    model: &dpl_robots::UrdfModel,
-    frame: Isometry3<f64>,
-    fixed: bool,
-    friction: f64,
-) -> Result<dpl_robots::RobotHandle, TaskError> {
-    let options = dpl_robots::InsertOptions {
-        base_pose: frame,
-        fixed_base: fixed,
-        friction,
-        ..dpl_robots::InsertOptions::default()
-    };
-    Ok(model.insert(world, &options)?)
 }
 
 #[cfg(test)]
