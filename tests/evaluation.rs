@@ -41,7 +41,7 @@ fn dataset(dir: &Path) {
 }
 
 fn untrained(data: &Path, out: &Path) -> Checkpoint {
-    let seqs = load_split(data, dpl_tasks::Split::Train).unwrap();
+    let seqs = load_split(data, dpl_tasks::Split::Train, dpl_tasks::Modality::Torques).unwrap();
     let t = Trainer::new(
         DplConfig::new(Variant::SensoryUnion, 8).with_image_size(16),
         TrainConfig::new(),
@@ -55,6 +55,7 @@ fn untrained(data: &Path, out: &Path) -> Checkpoint {
             name: TASK.into(),
             control_hz: 10.0,
             dataset: data.display().to_string(),
+            modality: "torques".into(),
         },
         false,
     )

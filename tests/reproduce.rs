@@ -89,6 +89,7 @@ fn check_report(a: &Path) -> String {
         "## Does (iii) differ from the others?",
         "Protocol 2",
         "Measured on: ",
+        "The model's other modality m",
     ] {
         assert!(
             report.contains(needle),

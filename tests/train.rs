@@ -273,3 +273,71 @@ fn bad_input(tmp: &Path, data: &Path, pred: &Path) {
         &["holds no checkpoint"],
     );
 }
+
+/// The force-guided insertion's model takes the wrist wrench as its other modality m by
+/// default (recorded in config.toml and the checkpoint, the closed loop feeding it), or the
+/// torques and the wrench side by side with `--modality`; a smoke training of each runs in
+/// closed loop, its failures insertion's own classes.
+#[test]
+fn insertion_trains_and_runs_on_the_wrench() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let demos = ["demos", "--task", "insertion", "--out", s(&data)];
+    ok(&with(&demos, &["--num", "4", "--image-size", "16"]));
+    for (modality, width) in [(None, 6), (Some("torques+wrench"), 14)] {
+        let run = tmp.path().join(format!("run{width}"));
+        let mut args = vec!["train", "--data", s(&data), "--out", s(&run)];
+        args.extend(["--epochs", "2", "--set", "train.batch_size=2"]);
+        if let Some(m) = modality {
+            args.extend(["--modality", m]);
+        }
+        ok(&args);
+        let name = modality.unwrap_or("wrench");
+        let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        assert!(
+            config.contains(&format!("modality = \"{name}\""))
+                && config.contains(&format!("other_dim = {width}")),
+            "{config}"
+        );
+        let ckpt = dpl_model::Checkpoint::load(&run.join("model.ckpt")).unwrap();
+        assert_eq!(ckpt.meta.task.modality, name);
+        assert_eq!(ckpt.meta.model.other_dim, width);
+        assert_eq!(ckpt.meta.normalization.torques.len(), width);
+        let json = tmp.path().join(format!("eval{width}.json"));
+        let eval = [
+            "eval",
+            "--run",
+            s(&run),
+            "--task",
+            "insertion",
+            "--trials",
+            "2",
+        ];
+        ok(&with(&eval, &["--json", s(&json)]));
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let trials = report["trials"].as_array().unwrap();
+        assert_eq!(trials.len(), 2);
+        for t in trials {
+            let failure = t["failure"].as_str().unwrap_or("none");
+            // Ran to an end of its own (the other tasks' classes never name an insertion).
+            assert!(
+                !["error", "panic", "missed-grasp", "slip-drop", "handle-miss"].contains(&failure),
+                "{t}"
+            );
+        }
+    }
+    let run = tmp.path().join("bad");
+    let train = ["train", "--data", s(&data), "--out", s(&run)];
+    fails(
+        &with(&train, &["--modality", "force"]),
+        &[
+            "unknown modality `force`",
+            "torques, wrench, torques+wrench",
+        ],
+    );
+    fails(
+        &with(&train, &["--set", "model.other_dim=8"]),
+        &["model.other_dim = 8 does not fit data.modality = \"wrench\""],
+    );
+}

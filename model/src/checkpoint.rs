@@ -76,6 +76,17 @@ pub struct TaskMetadata {
     pub control_hz: f64,
     /// Where the dataset came from.
     pub dataset: String,
+    /// What fills the model's other modality m ([`DplConfig::other_dim`] values), in the
+    /// words of whoever trained it (the testbed writes `torques`, `wrench` or
+    /// `torques+wrench`); a closed loop feeds the same signal. Checkpoints written before
+    /// this field held the joint torques and read as `torques`.
+    #[serde(default = "torques_modality")]
+    pub modality: String,
+}
+
+/// What checkpoints without [`TaskMetadata::modality`] held in the other modality.
+fn torques_modality() -> String {
+    "torques".into()
 }
 
 /// The metadata section of a checkpoint.
@@ -227,13 +238,19 @@ impl Checkpoint {
         let meta_bytes = sections.pop().unwrap_or_default();
         let mut meta: serde_json::Value =
             serde_json::from_slice(&meta_bytes).map_err(|e| corrupt(&format!("metadata: {e}")))?;
-        // Training settings added after a checkpoint was written take their defaults (the
-        // behaviour the run was trained with).
+        // Training and model settings added after a checkpoint was written take their
+        // defaults (the behaviour the run was trained with: e.g. an 8-wide other modality).
         if let (Some(train), Ok(defaults)) = (
             meta.get_mut("train"),
             serde_json::to_value(TrainConfig::new()),
         ) {
             fill_missing(train, &defaults);
+        }
+        if let (Some(model), Ok(defaults)) = (
+            meta.get_mut("model"),
+            serde_json::to_value(DplConfig::new(Variant::Single, 1)),
+        ) {
+            fill_missing(model, &defaults);
         }
         let meta: CheckpointMeta =
             serde_json::from_value(meta).map_err(|e| corrupt(&format!("metadata: {e}")))?;

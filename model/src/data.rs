@@ -66,12 +66,14 @@ pub enum DataError {
     },
 }
 
-/// Padded sequences of one split: images `[n, t, s, s, 3]` (u8, as recorded) and the joint
-/// modalities `[n, t, d]` in raw units, with the true length of each sequence.
+/// Padded sequences of one split: images `[n, t, s, s, 3]` (u8, as recorded), commands and
+/// joints `[n, t, d]` and the other modality m `[n, t, m]` in raw units, with the true
+/// length of each sequence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sequences {
     image_size: usize,
     joint_dim: usize,
+    other_dim: usize,
     steps: usize,
     images: Vec<u8>,
     commands: Vec<f32>,
@@ -85,8 +87,10 @@ pub struct Sequences {
 pub struct SequenceArrays {
     /// Image side.
     pub image_size: usize,
-    /// Values per joint modality.
+    /// Values per joint modality (commands, joints).
     pub joint_dim: usize,
+    /// Values of the other modality m (`torques`).
+    pub other_dim: usize,
     /// Padded length.
     pub steps: usize,
     /// `[n, t, s, s, 3]` images.
@@ -95,7 +99,7 @@ pub struct SequenceArrays {
     pub commands: Vec<f32>,
     /// `[n, t, d]` measured joints.
     pub joints: Vec<f32>,
-    /// `[n, t, d]` torques.
+    /// `[n, t, m]` the other modality m: joint torques, wrench or both.
     pub torques: Vec<f32>,
     /// True lengths.
     pub lengths: Vec<usize>,
@@ -108,7 +112,7 @@ impl Sequences {
         if n == 0 {
             return Err(DataError::Empty);
         }
-        let (t, d, s) = (a.steps, a.joint_dim, a.image_size);
+        let (t, d, m, s) = (a.steps, a.joint_dim, a.other_dim, a.image_size);
         let check = |array, got: usize, expected: usize, shape: String| {
             if got == expected {
                 Ok(())
@@ -127,10 +131,10 @@ impl Sequences {
             n * t * s * s * 3,
             format!("[{n}, {t}, {s}, {s}, 3]"),
         )?;
-        for (name, v) in [
-            ("commands", &a.commands),
-            ("joints", &a.joints),
-            ("torques", &a.torques),
+        for (name, v, d) in [
+            ("commands", &a.commands, d),
+            ("joints", &a.joints, d),
+            ("torques", &a.torques, m),
         ] {
             check(name, v.len(), n * t * d, format!("[{n}, {t}, {d}]"))?;
             if let Some(index) = v.iter().position(|x| !x.is_finite()) {
@@ -152,6 +156,7 @@ impl Sequences {
         Ok(Self {
             image_size: s,
             joint_dim: d,
+            other_dim: m,
             steps: t,
             images: a.images,
             commands: a.commands,
@@ -186,6 +191,11 @@ impl Sequences {
         self.joint_dim
     }
 
+    /// Values of the other modality m.
+    pub fn other_dim(&self) -> usize {
+        self.other_dim
+    }
+
     /// True lengths.
     pub fn lengths(&self) -> &[usize] {
         &self.lengths
@@ -198,8 +208,7 @@ impl Sequences {
 
     /// Normalisation bounds taken from these sequences (valid steps only).
     pub fn bounds(&self) -> Result<Normalization, DataError> {
-        let d = self.joint_dim;
-        let take = |v: &[f32]| -> Bounds {
+        let take = |v: &[f32], d: usize| -> Bounds {
             let mut min = vec![f64::INFINITY; d];
             let mut max = vec![f64::NEG_INFINITY; d];
             for (i, &l) in self.lengths.iter().enumerate() {
@@ -214,9 +223,9 @@ impl Sequences {
             Bounds { min, max }
         };
         Ok(Normalization {
-            commands: take(&self.commands),
-            joints: take(&self.joints),
-            torques: take(&self.torques),
+            commands: take(&self.commands, self.joint_dim),
+            joints: take(&self.joints, self.joint_dim),
+            torques: take(&self.torques, self.other_dim),
         })
     }
 
@@ -230,7 +239,7 @@ impl Sequences {
         noise: Option<(&NoiseConfig, &mut ChaCha8Rng)>,
         device: &Device,
     ) -> Result<(SequenceBatch, SequenceBatch), DataError> {
-        norm.check(self.joint_dim)?;
+        norm.check(self.joint_dim, self.other_dim)?;
         if let Some(&index) = indices.iter().find(|&&i| i >= self.len()) {
             return Err(DataError::Index {
                 index,
@@ -239,7 +248,7 @@ impl Sequences {
         }
         let b = indices.len();
         let t = indices.iter().map(|&i| self.lengths[i]).max().unwrap_or(1);
-        let (s, d) = (self.image_size, self.joint_dim);
+        let (s, d, m) = (self.image_size, self.joint_dim, self.other_dim);
         let frame = s * s * 3;
         let mut images = vec![0.0f32; b * t * frame];
         for (bi, &i) in indices.iter().enumerate() {
@@ -250,6 +259,7 @@ impl Sequences {
             }
         }
         let modality = |v: &[f32], bounds: &Bounds| -> Vec<f32> {
+            let d = bounds.len();
             let mut out = Vec::with_capacity(b * t * d);
             for &i in indices {
                 let rows = &v[i * self.steps * d..][..t * d];
@@ -266,7 +276,7 @@ impl Sequences {
             images: Tensor::<1>::from_floats(images, device).reshape([b, t, 3, s, s]),
             commands: Tensor::<1>::from_floats(c, device).reshape([b, t, d]),
             joints: Tensor::<1>::from_floats(j, device).reshape([b, t, d]),
-            torques: Tensor::<1>::from_floats(q, device).reshape([b, t, d]),
+            torques: Tensor::<1>::from_floats(q, device).reshape([b, t, m]),
             lengths: lengths.clone(),
         };
         let targets = build(&images, &commands, &joints, &torques);
@@ -331,17 +341,17 @@ pub struct Normalization {
     pub commands: Bounds,
     /// Measured joints.
     pub joints: Bounds,
-    /// Torques.
+    /// The other modality m (joint torques, wrench or both).
     pub torques: Bounds,
 }
 
 impl Normalization {
-    /// Checks that every modality has `dim` dimensions.
-    pub fn check(&self, dim: usize) -> Result<(), DataError> {
-        for (modality, b) in [
-            ("commands", &self.commands),
-            ("joints", &self.joints),
-            ("torques", &self.torques),
+    /// Checks that commands and joints have `dim` dimensions and the other modality `other`.
+    pub fn check(&self, dim: usize, other: usize) -> Result<(), DataError> {
+        for (modality, b, dim) in [
+            ("commands", &self.commands, dim),
+            ("joints", &self.joints, dim),
+            ("torques", &self.torques, other),
         ] {
             if b.len() != dim || b.max.len() != dim {
                 return Err(DataError::Bounds {
@@ -441,11 +451,12 @@ mod tests {
         SequenceArrays {
             image_size: 4,
             joint_dim: 2,
+            other_dim: 3,
             steps: t,
             images: (0..n * t * 48).map(|i| (i % 256) as u8).collect(),
             commands: (0..n * t * 2).map(|i| i as f32).collect(),
             joints: (0..n * t * 2).map(|i| -(i as f32)).collect(),
-            torques: vec![1.0; n * t * 2],
+            torques: (0..n * t * 3).map(|i| (i % 5) as f32).collect(),
             lengths: vec![t; n],
         }
     }
@@ -469,6 +480,15 @@ mod tests {
             Err(DataError::Length { sequence: 1, .. })
         ));
         let mut a = arrays(2, 3);
+        a.torques.truncate(2 * 3 * 2); // as wide as the joints, not the declared m = 3
+        assert!(matches!(
+            Sequences::new(a),
+            Err(DataError::Shape {
+                array: "torques",
+                ..
+            })
+        ));
+        let mut a = arrays(2, 3);
         a.torques[3] = f32::NAN;
         assert!(matches!(
             Sequences::new(a),
@@ -488,6 +508,9 @@ mod tests {
         let norm = seqs.bounds().unwrap();
         let (inputs, targets) = seqs.batch(&[0, 1], &norm, None, &d).unwrap();
         assert_eq!(inputs.images.dims(), [2, 3, 3, 4, 4]); // cut to the longest (3)
+        assert_eq!(inputs.commands.dims(), [2, 3, 2]);
+        assert_eq!(inputs.torques.dims(), [2, 3, 3]); // the other modality has its own width
+        assert_eq!(norm.torques.len(), 3);
         assert_eq!(targets.lengths, vec![2, 3]);
         let j: Vec<f32> = targets.commands.into_data().try_to_vec::<f32>().unwrap();
         assert!(j.iter().all(|v| (0.0999..=0.9001).contains(v)), "{j:?}");
@@ -511,6 +534,16 @@ mod tests {
             .into_scalar::<f32>();
         assert_eq!(same, 0.0);
         assert!(seqs.batch(&[5], &norm, None, &d).is_err());
+        let mut narrow = norm.clone();
+        narrow.torques = norm.commands.clone();
+        assert!(matches!(
+            seqs.batch(&[0], &narrow, None, &d),
+            Err(DataError::Bounds {
+                modality: "torques",
+                got: 2,
+                expected: 3
+            })
+        ));
     }
 
     #[test]

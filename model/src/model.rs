@@ -16,9 +16,14 @@ pub struct DplConfig {
     pub variant: Variant,
     /// Number of attention points K.
     pub points: usize,
-    /// Values per joint modality.
+    /// Values per joint modality (commands, joints).
     #[config(default = 8)]
     pub joint_dim: usize,
+    /// Values of the other modality m, the slot named `torques` throughout: 8 for the joint
+    /// torques and grip force (the paper's three tasks), 6 for a wrist wrench, 14 for both.
+    /// What fills it is the caller's choice, recorded as [`crate::TaskMetadata::modality`].
+    #[config(default = 8)]
+    pub other_dim: usize,
     /// Image side (pixels).
     #[config(default = 64)]
     pub image_size: usize,
@@ -67,6 +72,9 @@ pub fn validate(c: &DplConfig) -> Result<(), ModelConfigError> {
     if c.joint_dim == 0 {
         return err("joint_dim", c.joint_dim.to_string(), "must be at least 1");
     }
+    if c.other_dim == 0 {
+        return err("other_dim", c.other_dim.to_string(), "must be at least 1");
+    }
     if !(c.temperature > 0.0 && c.temperature.is_finite()) {
         return err("temperature", c.temperature.to_string(), "must be positive");
     }
@@ -83,7 +91,9 @@ pub fn validate(c: &DplConfig) -> Result<(), ModelConfigError> {
 impl DplConfig {
     /// The recurrent part's configuration.
     pub fn recurrent(&self) -> RecurrentConfig {
-        RecurrentConfig::new(self.variant, self.points).with_joint_dim(self.joint_dim)
+        RecurrentConfig::new(self.variant, self.points)
+            .with_joint_dim(self.joint_dim)
+            .with_other_dim(self.other_dim)
     }
 
     /// Builds the model on `device`.
@@ -115,8 +125,8 @@ pub struct DplModel {
     points: usize,
 }
 
-/// What the model sees at one step (normalised): image `[b, 3, h, w]`, commands, joints,
-/// torques `[b, d]` each.
+/// What the model sees at one step (normalised): image `[b, 3, h, w]`, commands and joints
+/// `[b, d]`, the other modality m (`torques`) `[b, m]`.
 #[derive(Debug, Clone)]
 pub struct Observation {
     /// Camera image in [0, 1].
@@ -125,7 +135,7 @@ pub struct Observation {
     pub commands: Tensor<2>,
     /// Measured joints.
     pub joints: Tensor<2>,
-    /// Torques.
+    /// The other modality m `[b, m]` (joint torques, wrench or both).
     pub torques: Tensor<2>,
 }
 
@@ -142,7 +152,7 @@ pub struct Prediction {
     pub commands: Tensor<2>,
     /// Predicted next joints `[b, d]`.
     pub joints: Tensor<2>,
-    /// Predicted next torques `[b, d]`.
+    /// Predicted next other modality m `[b, m]`.
     pub torques: Tensor<2>,
 }
 
@@ -163,8 +173,8 @@ pub struct LossTerms {
     pub total: Tensor<1>,
 }
 
-/// A batch of sequences (normalised): images `[b, t, 3, h, w]`, the rest `[b, t, d]`, and
-/// the true length of each sequence.
+/// A batch of sequences (normalised): images `[b, t, 3, h, w]`, commands and joints
+/// `[b, t, d]`, the other modality m `[b, t, m]`, and the true length of each sequence.
 #[derive(Debug, Clone)]
 pub struct SequenceBatch {
     /// Images.
@@ -173,7 +183,7 @@ pub struct SequenceBatch {
     pub commands: Tensor<3>,
     /// Measured joints.
     pub joints: Tensor<3>,
-    /// Torques.
+    /// The other modality m (joint torques, wrench or both).
     pub torques: Tensor<3>,
     /// True lengths.
     pub lengths: Vec<usize>,
@@ -350,7 +360,7 @@ pub struct SequenceOutput {
     pub commands: Tensor<3>,
     /// Predicted joints `[b, t, d]`.
     pub joints: Tensor<3>,
-    /// Predicted torques `[b, t, d]`.
+    /// Predicted other modality m `[b, t, m]`.
     pub torques: Tensor<3>,
 }
 

@@ -42,7 +42,8 @@ pub struct RawObservation<'a> {
     pub commands: &'a [f32],
     /// Measured joints (+ gripper opening).
     pub joints: &'a [f32],
-    /// Measured torques.
+    /// The other modality m as the checkpoint's [`crate::TaskMetadata::modality`] names it
+    /// (e.g. the measured joint torques and grip force), `other_dim` values.
     pub torques: &'a [f32],
 }
 
@@ -53,7 +54,7 @@ pub struct PolicyOutput {
     pub commands: Vec<f32>,
     /// Predicted next measured joints.
     pub joints: Vec<f32>,
-    /// Predicted next torques.
+    /// Predicted next other modality m.
     pub torques: Vec<f32>,
     /// The next command in normalised units ([0.1, 0.9] over the training data).
     pub commands_normalized: Vec<f32>,
@@ -76,6 +77,8 @@ pub struct Policy {
     points: usize,
     image_size: usize,
     joint_dim: usize,
+    other_dim: usize,
+    modality: String,
     alpha: f64,
     state: RecurrentState,
     previous: Option<[Vec<f32>; 3]>,
@@ -103,6 +106,8 @@ impl Policy {
             points: m.points,
             image_size: m.image_size,
             joint_dim: m.joint_dim,
+            other_dim: m.other_dim,
+            modality: checkpoint.meta.task.modality.clone(),
             alpha: 1.0,
             state,
             previous: None,
@@ -136,6 +141,17 @@ impl Policy {
         self.image_size
     }
 
+    /// Values of the other modality m the policy takes (see [`RawObservation::torques`]).
+    pub fn other_dim(&self) -> usize {
+        self.other_dim
+    }
+
+    /// What the other modality m holds, as its checkpoint names it
+    /// ([`crate::TaskMetadata::modality`]).
+    pub fn modality(&self) -> &str {
+        &self.modality
+    }
+
     /// Names of the cells whose hidden states [`PolicyOutput::hidden`] holds.
     pub fn cell_names(&self) -> Vec<String> {
         self.model.recurrent().cell_names()
@@ -164,7 +180,7 @@ impl Policy {
 
     /// The low-dimensional inputs, checked, normalised and mixed.
     fn inputs(&self, obs: &RawObservation<'_>) -> Result<[Vec<f32>; 3], PolicyError> {
-        let (s, d) = (self.image_size, self.joint_dim);
+        let (s, d, m) = (self.image_size, self.joint_dim, self.other_dim);
         let size = |what, got, expected| {
             if got == expected {
                 Ok(())
@@ -182,7 +198,7 @@ impl Policy {
             obs.joints.to_vec(),
             obs.torques.to_vec(),
         ];
-        for ((name, v), bounds) in ["commands", "joints", "torques"]
+        for (((name, v), bounds), width) in ["commands", "joints", "torques"]
             .into_iter()
             .zip(&mut inputs)
             .zip([
@@ -190,8 +206,9 @@ impl Policy {
                 &self.normalization.joints,
                 &self.normalization.torques,
             ])
+            .zip([d, d, m])
         {
-            size(name, v.len(), d)?;
+            size(name, v.len(), width)?;
             if v.iter().any(|x| !x.is_finite()) {
                 return Err(PolicyError::NotFinite(name));
             }
@@ -213,11 +230,11 @@ impl Policy {
     /// The model's observation: the `[H, W, 3]` image as `[1, 3, H, W]` in [0, 1], the
     /// inputs as `[1, d]` rows.
     fn observation(&self, image_hwc: &[u8], inputs: &[Vec<f32>; 3]) -> Observation {
-        let (s, d) = (self.image_size, self.joint_dim);
+        let s = self.image_size;
         let mut image = vec![0.0f32; 3 * s * s];
         hwc_to_chw(image_hwc, &mut image);
         let dev = &self.device;
-        let row = |v: &[f32]| Tensor::<1>::from_floats(v, dev).reshape([1, d]);
+        let row = |v: &[f32]| Tensor::<1>::from_floats(v, dev).reshape([1, v.len()]);
         Observation {
             image: Tensor::<1>::from_floats(image.as_slice(), dev).reshape([1, 3, s, s]),
             commands: row(&inputs[0]),

@@ -147,6 +147,9 @@ pub struct RecurrentConfig {
     /// Values per joint modality (7 joints + gripper).
     #[config(default = 8)]
     pub joint_dim: usize,
+    /// Values of the other modality m (8 torques, 6 wrench values or 14 for both).
+    #[config(default = 8)]
+    pub other_dim: usize,
     /// Units of (i)'s single LSTM (120, so that its weights match (iii)'s).
     #[config(default = 120)]
     pub single_units: usize,
@@ -181,13 +184,13 @@ pub struct RecurrentState {
 }
 
 impl RecurrentConfig {
-    /// Sizes of the modalities: points 2K, commands, joints, torques.
+    /// Sizes of the modalities: points 2K, commands, joints, the other modality m.
     pub fn modality_dims(&self) -> Vec<usize> {
         vec![
             2 * self.points,
             self.joint_dim,
             self.joint_dim,
-            self.joint_dim,
+            self.other_dim,
         ]
     }
 

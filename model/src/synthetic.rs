@@ -44,11 +44,22 @@ pub fn moving_blob_batch(device: &Device, b: usize, t: usize, size: usize) -> Se
 /// across a dark image, commands/joints/torques following sinusoids in raw units (radians,
 /// N·m), lengths from `t − n + 1` to `t` so that padding is exercised.
 pub fn moving_blob_sequences(n: usize, t: usize, size: usize) -> crate::data::Sequences {
+    moving_blob_sequences_with(n, t, size, 8)
+}
+
+/// [`moving_blob_sequences`] with an other modality `m` values wide (8 there; e.g. 6 for a
+/// wrench), following the same kind of sinusoids.
+pub fn moving_blob_sequences_with(
+    n: usize,
+    t: usize,
+    size: usize,
+    m: usize,
+) -> crate::data::Sequences {
     let d = 8;
     let mut images = vec![20u8; n * t * size * size * 3];
     let mut commands = vec![0.0f32; n * t * d];
     let mut joints = vec![0.0f32; n * t * d];
-    let mut torques = vec![0.0f32; n * t * d];
+    let mut torques = vec![0.0f32; n * t * m];
     let lengths: Vec<usize> = (0..n).map(|i| t - i.min(t - 1)).collect();
     for i in 0..n {
         for s in 0..lengths[i] {
@@ -61,17 +72,21 @@ pub fn moving_blob_sequences(n: usize, t: usize, size: usize) -> crate::data::Se
                     images[p..p + 3].copy_from_slice(&[230, 200, 40]);
                 }
             }
+            let wave =
+                |j: usize| (std::f32::consts::TAU * phase + j as f32 * 0.7 + i as f32 * 0.3).sin();
             for j in 0..d {
-                let v = (std::f32::consts::TAU * phase + j as f32 * 0.7 + i as f32 * 0.3).sin();
-                commands[(i * t + s) * d + j] = 0.8 * v;
-                joints[(i * t + s) * d + j] = 0.8 * v - 0.02;
-                torques[(i * t + s) * d + j] = 5.0 * v + j as f32;
+                commands[(i * t + s) * d + j] = 0.8 * wave(j);
+                joints[(i * t + s) * d + j] = 0.8 * wave(j) - 0.02;
+            }
+            for j in 0..m {
+                torques[(i * t + s) * m + j] = 5.0 * wave(j) + j as f32;
             }
         }
     }
     crate::data::Sequences::new(crate::data::SequenceArrays {
         image_size: size,
         joint_dim: d,
+        other_dim: m,
         steps: t,
         images,
         commands,

@@ -356,7 +356,7 @@ impl Trainer {
     ) -> Result<Self, TrainError> {
         config.validate()?;
         crate::model::validate(&model_config)?;
-        normalization.check(model_config.joint_dim)?;
+        normalization.check(model_config.joint_dim, model_config.other_dim)?;
         Ok(Self {
             model: init_model(&model_config, config.seed, device),
             optim: optimizer(&config),
@@ -419,6 +419,7 @@ impl Trainer {
         for (what, expected, found) in [
             ("image size", c.image_size, data.image_size()),
             ("joint dimensions", c.joint_dim, data.joint_dim()),
+            ("other-modality dimensions", c.other_dim, data.other_dim()),
         ] {
             if expected != found {
                 return Err(TrainError::Mismatch {

@@ -42,6 +42,7 @@ fn a_checkpoint_without_a_newer_training_setting_loads_with_its_default() {
         name: "synthetic".into(),
         control_hz: 10.0,
         dataset: "moving blob".into(),
+        modality: "torques".into(),
     };
     let bytes = Checkpoint::from_trainer(&trainer, &task, true)
         .unwrap()
@@ -58,6 +59,29 @@ fn a_checkpoint_without_a_newer_training_setting_loads_with_its_default() {
     );
     assert_eq!(ckpt.meta.epoch, 1);
     ckpt.into_trainer(&device).unwrap();
+
+    // Checkpoints from before the other modality had its own width (and a name) held the
+    // 8 joint torques: they load as such, and their model runs.
+    let before_modality = with_metadata(&bytes, |meta| {
+        assert!(
+            meta["model"]
+                .as_object_mut()
+                .unwrap()
+                .remove("other_dim")
+                .is_some()
+        );
+        assert!(
+            meta["task"]
+                .as_object_mut()
+                .unwrap()
+                .remove("modality")
+                .is_some()
+        );
+    });
+    let ckpt = Checkpoint::from_bytes(&before_modality, Path::new("old.ckpt")).unwrap();
+    assert_eq!(ckpt.meta.model.other_dim, 8);
+    assert_eq!(ckpt.meta.task.modality, "torques");
+    ckpt.model(&Device::default()).unwrap();
 
     // What is still required stays required: a checkpoint without its model section is
     // corrupt, not silently defaulted.

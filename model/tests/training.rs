@@ -5,7 +5,7 @@ use dpl_model::burn::module::{Module, ModuleVisitor, Param};
 use dpl_model::burn::prelude::*;
 use dpl_model::checkpoint::CheckpointError;
 use dpl_model::data::NoiseConfig;
-use dpl_model::synthetic::moving_blob_sequences;
+use dpl_model::synthetic::{moving_blob_sequences, moving_blob_sequences_with};
 use dpl_model::{
     Checkpoint, DplConfig, DplModel, Policy, RawObservation, TaskMetadata, TrainConfig, Trainer,
     Variant,
@@ -23,6 +23,7 @@ fn task() -> TaskMetadata {
         name: "synthetic".into(),
         control_hz: 10.0,
         dataset: "moving blob".into(),
+        modality: "torques".into(),
     }
 }
 
@@ -349,4 +350,60 @@ fn policy_steps_carry_state_and_reset() {
         .unwrap_err();
     assert!(err.to_string().contains("joints"), "{err}");
     drop(data);
+}
+
+/// The other modality m has its own width (here 6, a wrist wrench's): the model trains on
+/// it, the checkpoint records the width and the modality's name, the policy takes m of
+/// that width and refuses the joints' width, and data of the wrong width is refused.
+#[test]
+fn the_other_modality_has_its_own_width() {
+    let data = moving_blob_sequences_with(4, 8, SIZE, 6);
+    let norm = data.bounds().unwrap();
+    assert_eq!(norm.torques.len(), 6);
+    let config = DplConfig::new(Variant::SensoryUnion, 2)
+        .with_image_size(SIZE)
+        .with_other_dim(6);
+    let train = TrainConfig::new().with_epochs(1).with_batch_size(2);
+    let mut t = Trainer::new(config.clone(), train.clone(), norm.clone(), &device()).unwrap();
+    let log = t.run_epoch(&data, None).unwrap();
+    assert!(log.train.torques.is_finite() && log.train.torques > 0.0);
+    let eight = moving_blob_sequences(4, 8, SIZE);
+    let err = t.run_epoch(&eight, None).unwrap_err();
+    assert!(err.to_string().contains("other-modality"), "{err}");
+    let err = Trainer::new(config, train, eight.bounds().unwrap(), &device()).unwrap_err();
+    assert!(err.to_string().contains("torques"), "{err}");
+
+    let task = TaskMetadata {
+        modality: "wrench".into(),
+        ..task()
+    };
+    let bytes = Checkpoint::from_trainer(&t, &task, false)
+        .unwrap()
+        .to_bytes();
+    let ckpt = Checkpoint::from_bytes(&bytes, std::path::Path::new("m.ckpt")).unwrap();
+    assert_eq!(ckpt.meta.model.other_dim, 6);
+    assert_eq!(ckpt.meta.task.modality, "wrench");
+    let mut policy = Policy::from_checkpoint(&ckpt, &Device::default()).unwrap();
+    assert_eq!(policy.other_dim(), 6);
+    assert_eq!(policy.modality(), "wrench");
+    let image = vec![100u8; SIZE * SIZE * 3];
+    let (j, m) = (vec![0.1f32; 8], vec![0.2f32; 6]);
+    let out = policy
+        .step(&RawObservation {
+            image: &image,
+            commands: &j,
+            joints: &j,
+            torques: &m,
+        })
+        .unwrap();
+    assert_eq!((out.commands.len(), out.torques.len()), (8, 6));
+    let err = policy
+        .step(&RawObservation {
+            image: &image,
+            commands: &j,
+            joints: &j,
+            torques: &j,
+        })
+        .unwrap_err();
+    assert!(err.to_string().contains("torques"), "{err}");
 }

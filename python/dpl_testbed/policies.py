@@ -17,10 +17,10 @@ def _check_info(info, task, what):
         )
 
 
-def _f32(obs, key):
+def _f32(obs, key, width=8):
     a = np.asarray(obs[key])
-    if a.shape != (8,):
-        raise ValueError(f"observation {key!r} has shape {a.shape}, expected (8,)")
+    if a.shape != (width,):
+        raise ValueError(f"observation {key!r} has shape {a.shape}, expected ({width},)")
     return np.ascontiguousarray(a, dtype="<f4").tobytes()
 
 
@@ -78,6 +78,7 @@ class TrainedPolicy:
             _f32(observation, "joints"),
             _f32(observation, "commands"),
             _f32(observation, "torques"),
+            _f32(observation, "wrench", 6),
         )
         return np.asarray(out, np.float32)
 

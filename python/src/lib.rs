@@ -441,8 +441,9 @@ impl PyTrainedPolicy {
         Ok(())
     }
 
-    /// The next action for an observation: the image's RGB bytes and the joints, commands
-    /// and torques as 8 float32 each (little-endian bytes).
+    /// The next action for an observation: the image's RGB bytes, the joints, commands and
+    /// torques as 8 float32 each and the wrench as 6 (little-endian bytes); the model takes
+    /// the torques, the wrench or both as its checkpoint says.
     fn act(
         &self,
         py: Python<'_>,
@@ -450,16 +451,22 @@ impl PyTrainedPolicy {
         joints: &[u8],
         commands: &[u8],
         torques: &[u8],
+        wrench: &[u8],
     ) -> PyResult<Vec<f32>> {
-        let (j, c, t) = (floats(joints), floats(commands), floats(torques));
+        let (j, c) = (floats(joints), floats(commands));
+        let (t, w) = (floats(torques), floats(wrench));
         py.detach(|| {
+            let mut policy = lock(&self.policy).map_err(|e| e.to_string())?;
+            let modality = Controller::modality(&**policy).map_err(|e| e.to_string())?;
+            let other = modality
+                .rows(&t, &w, 1)
+                .ok_or("torques need 8 values, the wrench 6")?;
             let observation = dpl_model::RawObservation {
                 image,
                 commands: &c,
                 joints: &j,
-                torques: &t,
+                torques: &other,
             };
-            let mut policy = lock(&self.policy).map_err(|e| e.to_string())?;
             match Controller::step(&mut **policy, &observation).map_err(|e| e.to_string())? {
                 Step::Command(out) => Ok(out.commands.to_vec()),
                 Step::NonFinite => Err("the model produced a non-finite command".to_string()),

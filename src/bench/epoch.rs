@@ -72,9 +72,10 @@ pub fn epoch(options: &EpochBenchOptions) -> Result<EpochBench, Error> {
     if options.epochs == 0 || options.batch == 0 {
         return Err(Error::Run("--epochs and --batch must be > 0".into()));
     }
-    let data = load_training_data(&options.data)?;
+    let data = load_training_data(&options.data, None)?;
     let model = DplConfig::new(options.variant, data.manifest.attention_points)
-        .with_image_size(data.train.image_size());
+        .with_image_size(data.train.image_size())
+        .with_other_dim(data.train.other_dim());
     let mut config = TrainConfig::new();
     config.batch_size = options.batch;
     config.epochs = options.epochs;

@@ -274,6 +274,7 @@ fn untrained_checkpoint(task: &dyn dpl_tasks::Task) -> Result<Checkpoint, Error>
         name: task.name().into(),
         control_hz: 10.0,
         dataset: "bench".into(),
+        modality: dpl_tasks::Modality::Torques.name().into(),
     };
     Ok(Checkpoint::from_trainer(&trainer, &meta, false)?)
 }

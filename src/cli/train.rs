@@ -28,6 +28,11 @@ pub struct TrainArgs {
     /// Number of epochs (default: the configuration's, 300).
     #[arg(long)]
     epochs: Option<usize>,
+    /// The model's other modality m: torques (joint torques + grip force), wrench (the
+    /// wrist F/T sensor) or torques+wrench (default: the task's — wrench for insertion,
+    /// torques for the others; same as `--set data.modality=…`).
+    #[arg(long, value_name = "M")]
+    modality: Option<dpl_tasks::Modality>,
     /// A TOML file with `[model]` and `[train]` settings (see RUN/config.toml of any run).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -92,7 +97,12 @@ pub fn device() -> Device {
 
 /// Runs `dpl train`.
 pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
-    if args.resume && (args.model.is_some() || args.config.is_some() || !args.set.is_empty()) {
+    if args.resume
+        && (args.model.is_some()
+            || args.modality.is_some()
+            || args.config.is_some()
+            || !args.set.is_empty())
+    {
         anyhow::bail!(
             "--resume continues a run with its own configuration; only --epochs may change"
         );
@@ -104,6 +114,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             file: args.config.clone(),
             variant: args.model,
             epochs: args.epochs,
+            modality: args.modality,
             set: args.set.clone(),
         },
         resume: args.resume,

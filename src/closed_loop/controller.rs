@@ -7,6 +7,7 @@
 
 use crate::Error;
 use dpl_model::{Policy, RawObservation};
+use dpl_tasks::Modality;
 
 /// One control step's answer of a [`Controller`].
 #[derive(Debug, Clone, PartialEq)]
@@ -44,6 +45,11 @@ pub trait Controller {
     fn gripper_widths(&self) -> (f64, f64);
     /// Sets the input mixing α (1 = fully observed).
     fn set_mixing(&mut self, alpha: f64) -> Result<(), Error>;
+    /// What it observes as the other modality m ([`RawObservation::torques`]); the default:
+    /// the joint torques and grip force.
+    fn modality(&self) -> Result<Modality, Error> {
+        Ok(Modality::Torques)
+    }
     /// One control step.
     fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error>;
 }
@@ -64,6 +70,13 @@ impl Controller for Policy {
 
     fn set_mixing(&mut self, alpha: f64) -> Result<(), Error> {
         Ok(Policy::set_mixing(self, alpha)?)
+    }
+
+    /// The modality its checkpoint was trained on.
+    fn modality(&self) -> Result<Modality, Error> {
+        Policy::modality(self)
+            .parse()
+            .map_err(|e| Error::Run(format!("the checkpoint's {e}")))
     }
 
     fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error> {

@@ -42,10 +42,23 @@ pub fn predict(
             policy.image_size()
         )));
     }
+    let modality = crate::pipeline::training::checkpoint_modality(checkpoint)?;
+    let rows = d.manifest.sequences * d.manifest.steps;
+    let other = modality.rows(&d.torques, &d.wrench, rows).ok_or_else(|| {
+        Error::Run(format!(
+            "{}: the {modality} arrays are short",
+            data.display()
+        ))
+    })?;
     create_dir(out)?;
     let (mut sq_err, mut count) = (0.0, 0usize);
     for i in 0..d.manifest.sequences.min(limit) {
-        let seq = Sequence { data: &d, index: i };
+        let seq = Sequence {
+            data: &d,
+            other: &other,
+            width: modality.width(),
+            index: i,
+        };
         let outputs = seq.run(&mut policy)?;
         let name = format!("seq_{i:02}");
         dpl_sim::render::save_png(&seq.strip(&outputs), out.join(format!("{name}_strip.png")))?;
@@ -69,6 +82,9 @@ pub fn predict(
 /// One recorded sequence of a split.
 struct Sequence<'a> {
     data: &'a SplitData,
+    /// The other modality m, `[N, T, width]`.
+    other: &'a [f32],
+    width: usize,
     index: usize,
 }
 
@@ -107,7 +123,7 @@ impl Sequence<'_> {
                     image: self.frame(t),
                     commands: self.values(&d.commands, t),
                     joints: self.values(&d.joints, t),
-                    torques: self.values(&d.torques, t),
+                    torques: &self.other[self.row(t) * self.width..][..self.width],
                 })?)
             })
             .collect()

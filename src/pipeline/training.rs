@@ -3,7 +3,7 @@
 //! `loss.csv` and the checkpoints after every epoch.
 
 use crate::Error;
-use crate::run::config::{ConfigSources, RunConfig, resolve_config};
+use crate::run::config::{ConfigSources, DataConfig, RunConfig, resolve_config};
 use crate::run::files::{append_line, create_dir, write_file};
 use crate::run::{
     CONFIG_FILE, LAST_FILE, LOSS_CSV, LOSS_PLOT, MODEL_FILE, check_task, epoch_file, selection,
@@ -11,28 +11,42 @@ use crate::run::{
 use crate::viz::plot::{LinePlot, Series};
 use dpl_model::burn::prelude::Device;
 use dpl_model::train::EpochLog;
-use dpl_model::{
-    Checkpoint, DplConfig, SequenceArrays, Sequences, TaskMetadata, TrainConfig, Trainer, Variant,
-};
-use dpl_tasks::dataset::{Manifest, read_manifest, read_split};
+use dpl_model::{Checkpoint, SequenceArrays, Sequences, TaskMetadata, Trainer, Variant};
+use dpl_tasks::Modality;
+use dpl_tasks::dataset::{Manifest, read_manifest, read_split, read_split_manifest};
 use dpl_tasks::placement::Split;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Reads one split of a dataset as model sequences.
-pub fn load_split(dir: &Path, split: Split) -> Result<Sequences, Error> {
+/// Reads one split of a dataset as model sequences, with `modality` as the other modality
+/// m.
+pub fn load_split(dir: &Path, split: Split, modality: Modality) -> Result<Sequences, Error> {
     let data = read_split(dir, split)?;
     let m = &data.manifest;
+    let other = modality
+        .rows(&data.torques, &data.wrench, m.lengths.len() * m.steps)
+        .ok_or_else(|| {
+            Error::Run(format!(
+                "{}: the {modality} arrays are short",
+                dir.display()
+            ))
+        })?;
     Ok(Sequences::new(SequenceArrays {
         image_size: m.image_size as usize,
         joint_dim: 8,
+        other_dim: modality.width(),
         steps: m.steps,
         images: data.images,
         commands: data.commands,
         joints: data.joints,
-        torques: data.torques,
+        torques: other,
         lengths: m.lengths.clone(),
     })?)
+}
+
+/// What a run on the dataset of `task` takes as m unless told otherwise.
+pub fn default_modality(task: &str) -> Result<Modality, Error> {
+    Ok(dpl_tasks::static_task(task)?.modality())
 }
 
 /// A dataset as training reads it: its manifest, its training and (when it has one)
@@ -49,12 +63,17 @@ pub struct TrainingData {
     pub task: TaskMetadata,
 }
 
-/// Reads a dataset directory for training.
-pub fn load_training_data(dir: &Path) -> Result<TrainingData, Error> {
+/// Reads a dataset directory for training, m from `modality` (`None`: the task's
+/// [`default_modality`]).
+pub fn load_training_data(dir: &Path, modality: Option<Modality>) -> Result<TrainingData, Error> {
     let manifest = read_manifest(dir)?;
-    let train = load_split(dir, Split::Train)?;
+    let modality = match modality {
+        Some(m) => m,
+        None => default_modality(&manifest.task)?,
+    };
+    let train = load_split(dir, Split::Train, modality)?;
     let validation = if manifest.splits.iter().any(|s| s == "validation") {
-        Some(load_split(dir, Split::Validation)?)
+        Some(load_split(dir, Split::Validation, modality)?)
     } else {
         None
     };
@@ -62,6 +81,7 @@ pub fn load_training_data(dir: &Path) -> Result<TrainingData, Error> {
         name: manifest.task.clone(),
         control_hz: manifest.model_hz,
         dataset: dir.display().to_string(),
+        modality: modality.name().to_string(),
     };
     Ok(TrainingData {
         manifest,
@@ -170,26 +190,42 @@ fn best_of(history: &[EpochLog]) -> (f64, usize) {
         .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a })
 }
 
+/// Where a run starts from.
+enum Start {
+    /// `RUN/last.ckpt`.
+    Resumed(Box<Trainer>),
+    /// A fresh model of this configuration.
+    Fresh(RunConfig),
+}
+
 /// Trains (or resumes) a run; `progress` is called after every epoch.
 pub fn train(
     options: &TrainOptions,
     device: &Device,
     mut progress: impl FnMut(Progress),
 ) -> Result<RunSummary, Error> {
+    let manifest = read_manifest(&options.data)?;
+    let (start, modality) = if options.resume {
+        let (trainer, modality) = resumed_trainer(options, &manifest, device)?;
+        (Start::Resumed(Box::new(trainer)), modality)
+    } else {
+        let config = new_config(options, &manifest)?;
+        let modality = config.modality().map_err(|e| Error::Run(e.to_string()))?;
+        (Start::Fresh(config), modality)
+    };
     let TrainingData {
         manifest,
         train: train_set,
         validation,
         task,
-    } = load_training_data(&options.data)?;
+    } = load_training_data(&options.data, Some(modality))?;
     let dir = &options.out;
-    let mut trainer = if options.resume {
-        resumed_trainer(options, &manifest, device)?
-    } else {
-        new_trainer(options, &manifest, &train_set, device)?
+    let mut trainer = match start {
+        Start::Resumed(trainer) => *trainer,
+        Start::Fresh(c) => Trainer::new(c.model, c.train, train_set.bounds()?, device)?,
     };
     create_dir(dir)?;
-    start_run_files(dir, &trainer)?;
+    start_run_files(dir, &trainer, modality)?;
     let mut best = best_of(trainer.history());
     let epochs = trainer.config().epochs;
     let started = Instant::now();
@@ -230,13 +266,13 @@ pub fn train(
     })
 }
 
-/// The trainer of `RUN/last.ckpt`, refused for another task's data; only the epoch count
-/// may change on resume, the rest is the run's.
+/// The trainer of `RUN/last.ckpt` and its other modality, refused for another task's
+/// data; only the epoch count may change on resume, the rest is the run's.
 fn resumed_trainer(
     options: &TrainOptions,
     manifest: &Manifest,
     device: &Device,
-) -> Result<Trainer, Error> {
+) -> Result<(Trainer, Modality), Error> {
     let dir = &options.out;
     let last = dir.join(LAST_FILE);
     if !last.exists() {
@@ -247,21 +283,27 @@ fn resumed_trainer(
     }
     let ckpt = Checkpoint::load(&last)?;
     check_task(&ckpt, &manifest.task).map_err(|e| Error::Run(format!("--resume: {e}")))?;
+    let modality = checkpoint_modality(&ckpt)?;
     let mut trainer = ckpt.into_trainer(device)?;
     if let Some(e) = options.sources.epochs {
         trainer.config_mut().epochs = e;
     }
-    Ok(trainer)
+    Ok((trainer, modality))
 }
 
-/// A fresh trainer with the resolved configuration (defaults: model (iii), K from the
-/// dataset's task, the image size of its frames); refused where a run exists.
-fn new_trainer(
-    options: &TrainOptions,
-    manifest: &Manifest,
-    train_set: &Sequences,
-    device: &Device,
-) -> Result<Trainer, Error> {
+/// The other modality m a checkpoint was trained with.
+pub fn checkpoint_modality(ckpt: &Checkpoint) -> Result<Modality, Error> {
+    ckpt.meta
+        .task
+        .modality
+        .parse()
+        .map_err(|e| Error::Run(format!("the checkpoint's {e}")))
+}
+
+/// A fresh run's resolved configuration (defaults: model (iii), K from the dataset's task,
+/// the image size of its frames, m the task's [`default_modality`]); refused where a run
+/// exists.
+fn new_config(options: &TrainOptions, manifest: &Manifest) -> Result<RunConfig, Error> {
     let dir = &options.out;
     if dir.join(LAST_FILE).exists() || dir.join(MODEL_FILE).exists() {
         return Err(Error::Run(format!(
@@ -269,25 +311,22 @@ fn new_trainer(
             dir.display()
         )));
     }
-    let defaults = RunConfig {
-        model: DplConfig::new(
-            options.sources.variant.unwrap_or(Variant::SensoryUnion),
-            manifest.attention_points,
-        )
-        .with_image_size(train_set.image_size()),
-        train: TrainConfig::new(),
-    };
-    let config = resolve_config(defaults, &options.sources)?;
-    let norm = train_set.bounds()?;
-    Ok(Trainer::new(config.model, config.train, norm, device)?)
+    let defaults = RunConfig::new(
+        options.sources.variant.unwrap_or(Variant::SensoryUnion),
+        manifest.attention_points,
+        read_split_manifest(&options.data, Split::Train)?.image_size as usize,
+        default_modality(&manifest.task)?,
+    );
+    resolve_config(defaults, &options.sources)
 }
 
 /// Writes `config.toml` and `loss.csv` with the rows of the epochs already trained (a
 /// resumed run's file has no duplicate rows).
-fn start_run_files(dir: &Path, trainer: &Trainer) -> Result<(), Error> {
+fn start_run_files(dir: &Path, trainer: &Trainer, modality: Modality) -> Result<(), Error> {
     let resolved = RunConfig {
         model: trainer.model_config().clone(),
         train: trainer.config().clone(),
+        data: DataConfig::of(modality),
     };
     let toml_text = toml::to_string_pretty(&resolved).map_err(|e| Error::Config {
         path: dir.join(CONFIG_FILE),

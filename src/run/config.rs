@@ -1,10 +1,11 @@
 //! A run's configuration, layered: embedded defaults (Table I, K and image size from the
-//! dataset) ← `--config FILE.toml` ← `--model`/`--epochs` ← `--set key=value`. A key that
-//! does not exist, or a value of the wrong type, is refused and reported against the
-//! source that set it.
+//! dataset, the other modality m from its task) ← `--config FILE.toml` ←
+//! `--model`/`--epochs`/`--modality` ← `--set key=value`. A key that does not exist, or a
+//! value of the wrong type, is refused and reported against the source that set it.
 
 use crate::{Error, WithPath};
 use dpl_model::{DplConfig, TrainConfig, Variant};
+use dpl_tasks::Modality;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -15,6 +16,52 @@ pub struct RunConfig {
     pub model: DplConfig,
     /// Training.
     pub train: TrainConfig,
+    /// What the model reads from the dataset.
+    #[serde(default)]
+    pub data: DataConfig,
+}
+
+/// The `[data]` section: what the dataset feeds the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DataConfig {
+    /// The other modality m: `torques`, `wrench` or `torques+wrench` ([`Modality`]);
+    /// `model.other_dim` follows it.
+    pub modality: String,
+}
+
+impl Default for DataConfig {
+    /// The joint torques (what every run held before the wrench existed).
+    fn default() -> Self {
+        Self::of(Modality::Torques)
+    }
+}
+
+impl DataConfig {
+    /// The section for `modality`.
+    pub fn of(modality: Modality) -> Self {
+        Self {
+            modality: modality.name().to_string(),
+        }
+    }
+}
+
+impl RunConfig {
+    /// The configuration of `variant` with `points` attention points on `image_size`-pixel
+    /// frames and m from `modality` (the rest Table I's).
+    pub fn new(variant: Variant, points: usize, image_size: usize, modality: Modality) -> Self {
+        Self {
+            model: DplConfig::new(variant, points)
+                .with_image_size(image_size)
+                .with_other_dim(modality.width()),
+            train: TrainConfig::new(),
+            data: DataConfig::of(modality),
+        }
+    }
+
+    /// The other modality m, parsed.
+    pub fn modality(&self) -> Result<Modality, dpl_tasks::modality::UnknownModality> {
+        self.data.modality.parse()
+    }
 }
 
 /// Merges `overlay` into `base`, refusing keys that `base` does not have and values of
@@ -96,6 +143,8 @@ pub struct ConfigSources {
     pub variant: Option<Variant>,
     /// `--epochs`.
     pub epochs: Option<usize>,
+    /// `--modality`.
+    pub modality: Option<Modality>,
     /// `--set key=value`, in order.
     pub set: Vec<String>,
 }
@@ -124,6 +173,9 @@ pub fn resolve_config(defaults: RunConfig, sources: &ConfigSources) -> Result<Ru
     if let Some(e) = sources.epochs {
         overlays.push(format!("train.epochs={e}"));
     }
+    if let Some(m) = sources.modality {
+        overlays.push(format!("data.modality=\"{m}\""));
+    }
     overlays.extend(sources.set.iter().cloned());
     for item in &overlays {
         let overlay = parse_set(item).map_err(|m| config_error(flags, m))?;
@@ -140,9 +192,25 @@ pub fn resolve_config(defaults: RunConfig, sources: &ConfigSources) -> Result<Ru
             _ => flags,
         }
     };
-    let config: RunConfig = value.try_into().map_err(|e: toml::de::Error| {
+    let mut config: RunConfig = value.try_into().map_err(|e: toml::de::Error| {
         config_error(sources.file.as_deref().unwrap_or(flags), e.to_string())
     })?;
+    let modality = config
+        .modality()
+        .map_err(|e| config_error(source_of("data.modality"), e.to_string()))?;
+    // model.other_dim follows data.modality; set to anything else it is refused.
+    if config.model.other_dim == defaults.model.other_dim {
+        config.model.other_dim = modality.width();
+    } else if config.model.other_dim != modality.width() {
+        return Err(config_error(
+            source_of("model.other_dim"),
+            format!(
+                "model.other_dim = {} does not fit data.modality = \"{modality}\" ({} values)",
+                config.model.other_dim,
+                modality.width()
+            ),
+        ));
+    }
     dpl_model::model::validate(&config.model)
         .map_err(|e| config_error(source_of(&format!("model.{}", e.key)), e.to_string()))?;
     config.train.validate().map_err(|e| {
@@ -160,10 +228,47 @@ mod tests {
     use super::*;
 
     fn defaults() -> RunConfig {
-        RunConfig {
-            model: DplConfig::new(Variant::Single, 4),
-            train: TrainConfig::new(),
-        }
+        RunConfig::new(Variant::Single, 4, 64, Modality::Torques)
+    }
+
+    #[test]
+    fn the_other_modality_sets_its_width() {
+        let resolve = |modality, set: &[&str]| {
+            resolve_config(
+                defaults(),
+                &ConfigSources {
+                    modality,
+                    set: set.iter().map(|s| s.to_string()).collect(),
+                    ..Default::default()
+                },
+            )
+        };
+        let c = resolve(None, &[]).unwrap();
+        assert_eq!(
+            (c.modality().unwrap(), c.model.other_dim),
+            (Modality::Torques, 8)
+        );
+        let c = resolve(Some(Modality::Wrench), &[]).unwrap();
+        assert_eq!((c.data.modality.as_str(), c.model.other_dim), ("wrench", 6));
+        let c = resolve(None, &["data.modality=\"torques+wrench\""]).unwrap();
+        assert_eq!(c.model.other_dim, 14);
+        let c = resolve(Some(Modality::Wrench), &["model.other_dim=6"]).unwrap();
+        assert_eq!(c.model.other_dim, 6);
+        let err = resolve(Some(Modality::Wrench), &["model.other_dim=5"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("does not fit data.modality"), "{err}");
+        let err = resolve(None, &["data.modality=\"force\""])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("unknown modality `force`"), "{err}");
+        // A config.toml written before the [data] section still reads (torques).
+        let mut value = toml::Value::try_from(defaults()).unwrap();
+        let table = value.as_table_mut().unwrap();
+        table.remove("data");
+        let text = toml::to_string(&value).unwrap();
+        let parsed: RunConfig = toml::from_str(&text).unwrap();
+        assert_eq!(parsed.data, DataConfig::default());
     }
 
     #[test]

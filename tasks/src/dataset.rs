@@ -560,11 +560,16 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest, DatasetError> {
     read_json(&dir.join("manifest.json"))
 }
 
+/// Reads the manifest of one split (sizes, lengths, placements) without its arrays.
+pub fn read_split_manifest(dir: &Path, split: Split) -> Result<SplitManifest, DatasetError> {
+    read_json(&dir.join(split_name(split)).join("manifest.json"))
+}
+
 /// Reads and validates one split: dtypes, shapes agreeing with each other and with the
 /// manifest, lengths within the padded length, finite values.
 pub fn read_split(dir: &Path, split: Split) -> Result<SplitData, DatasetError> {
+    let manifest = read_split_manifest(dir, split)?;
     let dir = dir.join(split_name(split));
-    let manifest: SplitManifest = read_json(&dir.join("manifest.json"))?;
     let (n, t) = (manifest.sequences, manifest.steps);
     let s = manifest.image_size as usize;
     let invalid = |file: &str, problem: String| DatasetError::Invalid {

@@ -288,6 +288,12 @@ pub trait Task: std::fmt::Debug + Send + Sync {
     fn force_limit(&self) -> Option<f64> {
         None
     }
+    /// What a model trained on this task takes as its other modality m by default: the
+    /// joint torques (the paper's three tasks); insertion: the wrist wrench, the force the
+    /// paper's chair assembly learned from.
+    fn modality(&self) -> crate::Modality {
+        crate::Modality::Torques
+    }
     /// The task's own failure classes for a failed episode that hit no joint limit (the
     /// insertion's jammed / missed hole / dropped peg); `None` (the default): the generic
     /// classes of [`EpisodeMonitor::classify`].

@@ -245,11 +245,15 @@ impl<'t> Episode<'t> {
         views: Views,
     ) -> Result<Option<Ending>, Error> {
         let (measured, commanded, torques) = self.observed_signals();
+        let modality = controller.modality()?;
+        let other = modality
+            .rows(&torques, &self.observed_wrench(), 1)
+            .unwrap_or_default();
         let observation = RawObservation {
             image: views.task.as_ref().map_or(&[][..], |f| f.as_raw()),
             commands: &commanded,
             joints: &measured,
-            torques: &torques,
+            torques: &other,
         };
         let out = match controller.step(&observation)? {
             Step::Command(out) if out.commands.iter().all(|v| v.is_finite()) => out,

@@ -209,6 +209,79 @@ mod tests {
         }
     }
 
+    /// Records the other modality m it observes as `modality` while `inner` drives.
+    struct Sensing {
+        inner: CommandReplay,
+        modality: dpl_tasks::Modality,
+        seen: Vec<Vec<f32>>,
+    }
+
+    impl Controller for Sensing {
+        fn reset(&mut self) {
+            self.inner.reset();
+            self.seen.clear();
+        }
+        fn image_size(&self) -> usize {
+            0
+        }
+        fn gripper_widths(&self) -> (f64, f64) {
+            self.inner.gripper_widths()
+        }
+        fn set_mixing(&mut self, _alpha: f64) -> Result<(), Error> {
+            Ok(())
+        }
+        fn modality(&self) -> Result<dpl_tasks::Modality, Error> {
+            Ok(self.modality)
+        }
+        fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error> {
+            self.seen.push(observation.torques.to_vec());
+            self.inner.step(observation)
+        }
+    }
+
+    /// The closed loop feeds a controller the m it asks for: 8 torques, the wrist's 6
+    /// wrench values (which feel the peg pushed into the jig), or both side by side — the
+    /// same signals of the same episode.
+    #[test]
+    fn the_controller_observes_its_own_modality() {
+        use dpl_tasks::Modality;
+        let task = dpl_tasks::task("insertion").unwrap();
+        let p = placement();
+        let (_, rec, _) =
+            dpl_tasks::run_demo(&*task, &p, 3, dpl_tasks::DemoOptions::default()).unwrap();
+        let commands = rec.downsample(5).commands;
+        let run = |modality| {
+            let mut c = Sensing {
+                inner: CommandReplay::new(commands.clone()).unwrap(),
+                modality,
+                seen: Vec::new(),
+            };
+            let options = RolloutOptions::default();
+            let trial = rollout(&*task, &p, 0, 3, &mut c, None, options).unwrap();
+            (trial.success, c.seen)
+        };
+        let (ok_t, torques) = run(Modality::Torques);
+        let (ok_w, wrench) = run(Modality::Wrench);
+        let (ok_b, both) = run(Modality::TorquesAndWrench);
+        assert_eq!(
+            (ok_t, ok_w),
+            (ok_b, ok_b),
+            "the observation does not steer a replay"
+        );
+        assert!(!torques.is_empty() && torques.len() == wrench.len() && both.len() == wrench.len());
+        for ((t, w), b) in torques.iter().zip(&wrench).zip(&both) {
+            assert_eq!((t.len(), w.len(), b.len()), (8, 6, 14));
+            assert_eq!(&b[..8], &t[..]);
+            assert_eq!(&b[8..], &w[..]);
+        }
+        let push = wrench.iter().map(|w| w[2].abs()).fold(0.0f32, f32::max);
+        assert!(wrench[0].iter().all(|v| v.abs() < 0.5), "{:?}", wrench[0]);
+        assert!(
+            push > 1.0,
+            "the wrist never felt the jig: max |fz| {push} N"
+        );
+    }
+
     /// The scripted demonstrations' commands replayed: each trial alone, in one lockstep
     /// batch, in a batch in reverse order, and on one thread, are the same trials bit for
     /// bit; the recording trial's frames (task view and bird's-eye view, rendered as tiles

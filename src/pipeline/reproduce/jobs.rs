@@ -261,6 +261,7 @@ impl<'a> Pipeline<'a> {
                 file: None,
                 variant: (!resume).then_some(run.variant),
                 epochs: Some(settings.epochs),
+                modality: None,
                 set: if resume {
                     vec![]
                 } else {

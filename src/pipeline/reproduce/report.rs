@@ -292,6 +292,19 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         input.seeds,
         input.wall
     );
+    let modalities: Vec<String> = input
+        .tasks
+        .iter()
+        .map(|t| {
+            let m = crate::pipeline::training::default_modality(t);
+            format!("{t} {}", m.map_or("?", |m| m.name()))
+        })
+        .collect();
+    let _ = writeln!(
+        r,
+        "The model's other modality m (its fourth input beside the image, the commands and the joints): {} (torques: the 7 joint torques and the grip force; wrench: the wrist force/torque sensor's 6 values).\n",
+        modalities.join(", ")
+    );
     let _ = writeln!(
         r,
         "Ours: mean over seeds (± std over seeds when there are several); in Table II, in brackets, the 95 % Wilson interval of the success rate over all of the cell's trials, and with several seeds each seed's successes. Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"

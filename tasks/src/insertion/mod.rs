@@ -148,6 +148,11 @@ impl Task for Insertion {
         Some(FORCE_LIMIT)
     }
 
+    /// The wrist wrench.
+    fn modality(&self) -> crate::Modality {
+        crate::Modality::Wrench
+    }
+
     /// Jammed (pressed past [`FORCE_LIMIT`], or its end got into the chamfer or the hole
     /// and stuck), dropped (not held at the end), or missed the hole.
     fn classify(&self, monitor: &EpisodeMonitor) -> Option<FailureKind> {
