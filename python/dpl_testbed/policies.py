@@ -48,7 +48,9 @@ class TrainedPolicy:
     """A trained ``dpl`` run (its ``selected.ckpt`` when ``dpl select`` chose one, else
     ``model.ckpt``): the model observes each observation and answers with the next action.
     Make its environment with ``image_size=policy.image_size`` (and, to reproduce ``dpl
-    eval`` bit for bit, ``gripper_widths=policy.gripper_widths``)."""
+    eval`` bit for bit, ``gripper_widths=policy.gripper_widths``). ``policy.modality`` says
+    what it takes as its other modality m: ``"torques"``, ``"wrench"`` or
+    ``"torques+wrench"`` (read from the observation's ``torques`` and ``wrench``)."""
 
     def __init__(self, run_dir, task=None):
         path = os.fspath(run_dir)
@@ -59,6 +61,7 @@ class TrainedPolicy:
         self.image_size = self._core.image_size
         self.gripper_widths = self._core.gripper_widths
         self.variant = self._core.variant
+        self.modality = self._core.modality
 
     def reset(self, info=None):
         if info is not None:

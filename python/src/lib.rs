@@ -381,6 +381,7 @@ struct PyTrainedPolicy {
     image_size: usize,
     widths: (f64, f64),
     variant: &'static str,
+    modality: &'static str,
 }
 
 #[pymethods]
@@ -402,11 +403,13 @@ impl PyTrainedPolicy {
                 Ok::<_, String>((policy, ckpt.meta.task.name.clone()))
             })
             .map_err(err)?;
+        let modality = Controller::modality(&policy).map_err(err)?;
         Ok(Self {
             task: name,
             image_size: policy.image_size(),
             widths: Controller::gripper_widths(&policy),
             variant: policy.variant().name(),
+            modality: modality.name(),
             policy: Mutex::new(Box::new(policy)),
         })
     }
@@ -433,6 +436,12 @@ impl PyTrainedPolicy {
     #[getter]
     fn variant(&self) -> &'static str {
         self.variant
+    }
+
+    /// Its other modality m: torques, wrench or torques+wrench.
+    #[getter]
+    fn modality(&self) -> &'static str {
+        self.modality
     }
 
     /// Starts a new episode (clears the recurrent state).

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import dpl_testbed
+from conftest import run
 
 
 def test_a_trained_run_drives_the_environment(smoke_run):
@@ -109,3 +110,31 @@ def test_bad_input_raises_python_exceptions():
         policy.reset(None)
     with pytest.raises(dpl_testbed.DplError, match="must be > 0"):
         dpl_testbed.demos("drawer", n=0)
+
+
+def test_an_insertion_run_acts_on_the_wrench(dpl_bin, tmp_path_factory):
+    """A run on insertion takes the wrist wrench as its other modality m (the task's
+    default): its action moves with the observed wrench and not with the torques."""
+    root = tmp_path_factory.mktemp("insertion")
+    data, out = root / "data", root / "run"
+    run(dpl_bin, "demos", "--task", "insertion", "--num", "4", "--image-size", "16",
+        "--seed", "3", "--out", str(data))
+    run(dpl_bin, "train", "--data", str(data), "--model", "iii", "--out", str(out),
+        "--epochs", "1", "--set", "train.batch_size=2")
+    policy = dpl_testbed.load_policy(out, task="insertion")
+    assert (policy.task, policy.modality) == ("insertion", "wrench")
+    env = gym.make("dpl/Insertion-v0", image_size=policy.image_size,
+                   gripper_widths=policy.gripper_widths)
+    obs, info = env.reset(seed=0)
+
+    def second_action(observation):
+        # (iii)'s wrench cell reaches the command cell through the union one step later.
+        policy.reset(info)
+        policy(observation)
+        return policy(observation)
+
+    base = second_action(obs)
+    torques = dict(obs, torques=obs["torques"] + np.float32(5.0))
+    assert np.array_equal(second_action(torques), base)
+    pushed = dict(obs, wrench=obs["wrench"] + np.array([0, 0, 8, 0, 0, 0], np.float32))
+    assert not np.array_equal(second_action(pushed), base)
