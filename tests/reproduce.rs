@@ -89,7 +89,7 @@ fn check_report(a: &Path) -> String {
         "## Does (iii) differ from the others?",
         "Protocol 2",
         "Measured on: ",
-        "The model's other modality m",
+        "The model's other modality m (its fourth input beside the image, the commands and the joints): drawer torques",
     ] {
         assert!(
             report.contains(needle),
@@ -112,6 +112,10 @@ fn check_report(a: &Path) -> String {
             cell["trials"][0].as_u64().unwrap() as usize,
         );
         assert_eq!(n, 2);
+        assert_eq!(
+            cell["modality"], "torques",
+            "the drawer's models take the torques"
+        );
         // The Wilson score intervals (z = 1.96) of 0, 1 and 2 successes of 2 trials.
         let interval = ["[0–66]", "[9–91]", "[34–100]"][k];
         assert!(report.contains(interval), "no {interval} in:\n{report}");

@@ -170,6 +170,10 @@ pub struct EvalReport {
     pub task: String,
     /// Model variant (`i`, `ii`, `iii`).
     pub model: String,
+    /// Its other modality m (`torques`, `wrench`, `torques+wrench`; reports written
+    /// before it read as `torques`).
+    #[serde(default = "torques_modality")]
+    pub modality: String,
     /// Epochs the model was trained.
     pub epochs: usize,
     /// Seed.
@@ -413,6 +417,11 @@ pub fn evaluate(
     Ok(summarise(ckpt, task, options, trials, demos, pca, wall))
 }
 
+/// What an evaluation report without [`EvalReport::modality`] evaluated.
+fn torques_modality() -> String {
+    dpl_tasks::Modality::Torques.name().into()
+}
+
 /// The report of an evaluation's trials beside the demonstrator's references.
 fn summarise(
     ckpt: &Checkpoint,
@@ -445,6 +454,7 @@ fn summarise(
     EvalReport {
         task: task.name().to_string(),
         model: ckpt.meta.model.variant.name().to_string(),
+        modality: ckpt.meta.task.modality.clone(),
         epochs: ckpt.meta.epoch,
         seed: options.seed,
         interpolation: options.interpolation,

@@ -657,6 +657,9 @@ fn cell_of(task: &str, run: &Run, runs: Vec<(EvalReport, Option<Selection>)>) ->
         demos: run.settings.demos,
         image_size: run.settings.image_size,
         model: run.variant.name().into(),
+        modality: runs
+            .first()
+            .map_or_else(String::new, |(r, _)| r.modality.clone()),
         success: vec![],
         successes: vec![],
         trials: vec![],

@@ -58,6 +58,8 @@ pub struct Cell {
     pub image_size: u32,
     /// Model.
     pub model: String,
+    /// Its other modality m (as its checkpoints recorded it).
+    pub modality: String,
     /// Success rate per seed (%).
     pub success: Vec<f64>,
     /// Successful trials per seed.
@@ -296,8 +298,8 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         .tasks
         .iter()
         .map(|t| {
-            let m = crate::pipeline::training::default_modality(t);
-            format!("{t} {}", m.map_or("?", |m| m.name()))
+            let m = input.cells.iter().find(|c| &c.task == t);
+            format!("{t} {}", m.map_or("?", |c| c.modality.as_str()))
         })
         .collect();
     let _ = writeln!(
@@ -567,6 +569,7 @@ mod tests {
             demos: 6,
             image_size: 16,
             model: "iii".into(),
+            modality: "torques".into(),
             success: successes.iter().map(|&k| rate(k)).collect(),
             successes: successes.to_vec(),
             trials: vec![trials; successes.len()],
