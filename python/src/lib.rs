@@ -381,7 +381,7 @@ struct PyTrainedPolicy {
     image_size: usize,
     widths: (f64, f64),
     variant: &'static str,
-    modality: &'static str,
+    modality: dpl_tasks::Modality,
 }
 
 #[pymethods]
@@ -409,7 +409,7 @@ impl PyTrainedPolicy {
             image_size: policy.image_size(),
             widths: Controller::gripper_widths(&policy),
             variant: policy.variant().name(),
-            modality: modality.name(),
+            modality,
             policy: Mutex::new(Box::new(policy)),
         })
     }
@@ -441,7 +441,7 @@ impl PyTrainedPolicy {
     /// Its other modality m: torques, wrench or torques+wrench.
     #[getter]
     fn modality(&self) -> &'static str {
-        self.modality
+        self.modality.name()
     }
 
     /// Starts a new episode (clears the recurrent state).
@@ -465,9 +465,8 @@ impl PyTrainedPolicy {
         let (j, c) = (floats(joints), floats(commands));
         let (t, w) = (floats(torques), floats(wrench));
         py.detach(|| {
-            let mut policy = lock(&self.policy).map_err(|e| e.to_string())?;
-            let modality = Controller::modality(&**policy).map_err(|e| e.to_string())?;
-            let other = modality
+            let other = self
+                .modality
                 .rows(&t, &w, 1)
                 .ok_or("torques need 8 values, the wrench 6")?;
             let observation = dpl_model::RawObservation {
@@ -476,6 +475,7 @@ impl PyTrainedPolicy {
                 joints: &j,
                 torques: &other,
             };
+            let mut policy = lock(&self.policy).map_err(|e| e.to_string())?;
             match Controller::step(&mut **policy, &observation).map_err(|e| e.to_string())? {
                 Step::Command(out) => Ok(out.commands.to_vec()),
                 Step::NonFinite => Err("the model produced a non-finite command".to_string()),

@@ -74,9 +74,7 @@ impl Controller for Policy {
 
     /// The modality its checkpoint was trained on.
     fn modality(&self) -> Result<Modality, Error> {
-        Policy::modality(self)
-            .parse()
-            .map_err(|e| Error::Run(format!("the checkpoint's {e}")))
+        crate::run::checkpoint_modality(Policy::modality(self))
     }
 
     fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error> {

@@ -42,14 +42,8 @@ pub fn predict(
             policy.image_size()
         )));
     }
-    let modality = crate::pipeline::training::checkpoint_modality(checkpoint)?;
-    let rows = d.manifest.sequences * d.manifest.steps;
-    let other = modality.rows(&d.torques, &d.wrench, rows).ok_or_else(|| {
-        Error::Run(format!(
-            "{}: the {modality} arrays are short",
-            data.display()
-        ))
-    })?;
+    let modality = crate::run::checkpoint_modality(&checkpoint.meta.task.modality)?;
+    let other = d.modality(modality);
     create_dir(out)?;
     let (mut sq_err, mut count) = (0.0, 0usize);
     for i in 0..d.manifest.sequences.min(limit) {

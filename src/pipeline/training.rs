@@ -23,14 +23,7 @@ use std::time::Instant;
 pub fn load_split(dir: &Path, split: Split, modality: Modality) -> Result<Sequences, Error> {
     let data = read_split(dir, split)?;
     let m = &data.manifest;
-    let other = modality
-        .rows(&data.torques, &data.wrench, m.lengths.len() * m.steps)
-        .ok_or_else(|| {
-            Error::Run(format!(
-                "{}: the {modality} arrays are short",
-                dir.display()
-            ))
-        })?;
+    let other = data.modality(modality);
     Ok(Sequences::new(SequenceArrays {
         image_size: m.image_size as usize,
         joint_dim: 8,
@@ -283,21 +276,12 @@ fn resumed_trainer(
     }
     let ckpt = Checkpoint::load(&last)?;
     check_task(&ckpt, &manifest.task).map_err(|e| Error::Run(format!("--resume: {e}")))?;
-    let modality = checkpoint_modality(&ckpt)?;
+    let modality = crate::run::checkpoint_modality(&ckpt.meta.task.modality)?;
     let mut trainer = ckpt.into_trainer(device)?;
     if let Some(e) = options.sources.epochs {
         trainer.config_mut().epochs = e;
     }
     Ok((trainer, modality))
-}
-
-/// The other modality m a checkpoint was trained with.
-pub fn checkpoint_modality(ckpt: &Checkpoint) -> Result<Modality, Error> {
-    ckpt.meta
-        .task
-        .modality
-        .parse()
-        .map_err(|e| Error::Run(format!("the checkpoint's {e}")))
 }
 
 /// A fresh run's resolved configuration (defaults: model (iii), K from the dataset's task,

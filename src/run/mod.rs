@@ -85,6 +85,12 @@ pub fn load_run(run: &Path) -> Result<Checkpoint, Error> {
     Ok(Checkpoint::load(&path)?)
 }
 
+/// The other modality m a checkpoint names ([`dpl_model::TaskMetadata::modality`]).
+pub fn checkpoint_modality(name: &str) -> Result<dpl_tasks::Modality, Error> {
+    name.parse()
+        .map_err(|e| Error::Run(format!("the checkpoint's {e}")))
+}
+
 /// Refuses to use `ckpt` on a task other than the one it was trained on.
 pub fn check_task(ckpt: &Checkpoint, task: &str) -> Result<(), Error> {
     if ckpt.meta.task.name == task {

@@ -547,6 +547,17 @@ pub struct SplitData {
     pub props: Vec<f32>,
 }
 
+impl SplitData {
+    /// The other modality m of every step, `[N, T, modality.width()]`, from the torques
+    /// and the wrench (whole: [`read_split`] checked their shapes).
+    pub fn modality(&self, modality: crate::Modality) -> Vec<f32> {
+        let rows = self.manifest.sequences * self.manifest.steps;
+        modality
+            .rows(&self.torques, &self.wrench, rows)
+            .unwrap_or_default()
+    }
+}
+
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, DatasetError> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
     serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {

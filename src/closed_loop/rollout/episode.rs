@@ -13,7 +13,7 @@ use dpl_model::RawObservation;
 use dpl_robots::panda;
 use dpl_sim::World;
 use dpl_sim::render::{Camera, Frame, Renderer};
-use dpl_tasks::{EpisodeMonitor, FailureKind, Placement, Task, TaskScene};
+use dpl_tasks::{EpisodeMonitor, FailureKind, Modality, Placement, Task, TaskScene};
 use image::RgbImage;
 
 /// Side of the task view in recorded frames when the controller itself does not look.
@@ -66,6 +66,8 @@ pub(super) struct Episode<'t> {
     control_dt: f64,
     /// Gripper widths sent when closed and when open.
     widths: (f64, f64),
+    /// What the controller observes as its other modality m.
+    modality: Modality,
     gripper_open: bool,
     segment: Segment,
     since_command: f64,
@@ -119,6 +121,7 @@ impl<'t> Episode<'t> {
             sensor_dt,
             control_dt,
             widths: controller.gripper_widths(),
+            modality: controller.modality()?,
             gripper_open: true,
             segment,
             since_command: 0.0,
@@ -245,8 +248,8 @@ impl<'t> Episode<'t> {
         views: Views,
     ) -> Result<Option<Ending>, Error> {
         let (measured, commanded, torques) = self.observed_signals();
-        let modality = controller.modality()?;
-        let other = modality
+        let other = self
+            .modality
             .rows(&torques, &self.observed_wrench(), 1)
             .unwrap_or_default();
         let observation = RawObservation {
