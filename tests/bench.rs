@@ -187,6 +187,18 @@ fn bench_rollout() {
         assert_eq!(r["task"], "picking");
         assert_eq!(r["trials"], 2);
     }
+    assert!(results[0]["phases"].is_null());
+    // The lockstep loop's phases: rendering and the control periods fit in its wall time,
+    // the controllers' steps in the control periods.
+    let batched = results.last().unwrap();
+    let phases = &batched["phases"];
+    let (render, control) = (positive(phases, "render"), positive(phases, "control"));
+    let controllers = positive(phases, "controllers");
+    assert!(
+        render + control <= positive(batched, "wall_seconds"),
+        "{batched}"
+    );
+    assert!(controllers <= control, "{batched}");
 }
 
 #[test]

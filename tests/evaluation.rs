@@ -259,7 +259,9 @@ fn shared_references_give_the_same_report(
     );
 }
 
-/// The same trials on one and on two threads, bit for bit.
+/// The same trials on one and on two threads, bit for bit: the same JSON. (The lockstep
+/// batch steps its policies as one batched model step per thread, so this also splits the
+/// model's batch differently: one batch of all trials, or two halves.)
 fn the_thread_count_does_not_matter(
     trained: &Checkpoint,
     options: &EvalOptions,
@@ -271,18 +273,11 @@ fn the_thread_count_does_not_matter(
             pca_dir: None,
             ..options.clone()
         };
-        evaluate(trained, TASK, &o).unwrap()
+        serde_json::to_string(&evaluate(trained, TASK, &o).unwrap().trials).unwrap()
     };
-    let (one, two) = (on(1), on(2));
-    for ((a, b), c) in one.trials.iter().zip(&two.trials).zip(&ours.trials) {
-        for (x, y) in [
-            (a.jerk, b.jerk),
-            (a.attention_rate, b.attention_rate),
-            (a.progress, b.progress),
-            (a.jerk, c.jerk),
-        ] {
-            assert_eq!(x.to_bits(), y.to_bits(), "trial {}", a.index);
-        }
+    let expected = serde_json::to_string(&ours.trials).unwrap();
+    for threads in [1, 2] {
+        assert!(on(threads) == expected, "{threads} threads");
     }
 }
 

@@ -34,7 +34,7 @@ pub mod train;
 pub use checkpoint::{Checkpoint, CheckpointError, TaskMetadata};
 pub use data::{Normalization, SequenceArrays, Sequences};
 pub use fastconv::Kernels;
-pub use model::{DplConfig, DplModel};
+pub use model::{Decode, DplConfig, DplModel};
 pub use policy::{Policy, PolicyOutput, RawObservation};
 pub use recurrent::Variant;
 pub use train::{LrSchedule, TrainConfig, Trainer};

@@ -139,11 +139,21 @@ pub struct Observation {
     pub torques: Tensor<2>,
 }
 
+/// Whether a step runs the image decoder: a closed loop acts on the commands alone and
+/// skips it; the predicted image changes nothing else the step computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decode {
+    /// Predict the next image.
+    Image,
+    /// Skip the decoder ([`Prediction::image`] is `None`).
+    Skip,
+}
+
 /// The model's output at one step: predictions for the next step and the attention points.
 #[derive(Debug, Clone)]
 pub struct Prediction {
-    /// Predicted next image `[b, 3, h, w]`.
-    pub image: Tensor<4>,
+    /// Predicted next image `[b, 3, h, w]` (`None` when the step skipped the decoder).
+    pub image: Option<Tensor<4>>,
     /// Points the encoder extracted from the current image `[b, k, 2]`.
     pub points_encoded: Tensor<3>,
     /// Points the recurrent part predicts for the next step `[b, k, 2]`.
@@ -154,6 +164,38 @@ pub struct Prediction {
     pub joints: Tensor<2>,
     /// Predicted next other modality m `[b, m]`.
     pub torques: Tensor<2>,
+}
+
+impl Observation {
+    /// Several observations stacked into one batch, in the order given.
+    pub fn cat(observations: &[Self]) -> Self {
+        let all = |f: fn(&Self) -> Tensor<2>| Tensor::cat(observations.iter().map(f).collect(), 0);
+        Self {
+            image: Tensor::cat(observations.iter().map(|o| o.image.clone()).collect(), 0),
+            commands: all(|o| o.commands.clone()),
+            joints: all(|o| o.joints.clone()),
+            torques: all(|o| o.torques.clone()),
+        }
+    }
+}
+
+impl Prediction {
+    /// The prediction of each row of the batch, as a batch of one each.
+    pub fn rows(&self) -> Vec<Self> {
+        let [b, _] = self.commands.dims();
+        let row2 = |t: &Tensor<2>, r| t.clone().narrow(0, r, 1);
+        let row3 = |t: &Tensor<3>, r| t.clone().narrow(0, r, 1);
+        (0..b)
+            .map(|r| Self {
+                image: self.image.as_ref().map(|i| i.clone().narrow(0, r, 1)),
+                points_encoded: row3(&self.points_encoded, r),
+                points_predicted: row3(&self.points_predicted, r),
+                commands: row2(&self.commands, r),
+                joints: row2(&self.joints, r),
+                torques: row2(&self.torques, r),
+            })
+            .collect()
+    }
 }
 
 /// The loss terms of a batch of sequences.
@@ -216,8 +258,20 @@ impl DplModel {
         self.recurrent.zero_state(batch, device)
     }
 
-    /// One step: observation at t → predictions for t+1 and the new state.
+    /// One step: observation at t (`[b, …]`) → predictions for t+1 (`[b, …]`, the image
+    /// predicted) and the new state (`[b, d_h]` per cell).
     pub fn step(&self, obs: &Observation, state: &RecurrentState) -> (Prediction, RecurrentState) {
+        self.step_with(obs, state, Decode::Image)
+    }
+
+    /// [`Self::step`], the image decoder run or skipped as `decode` says. Each row of a
+    /// batch depends on that row's observation and state alone.
+    pub fn step_with(
+        &self,
+        obs: &Observation,
+        state: &RecurrentState,
+        decode: Decode,
+    ) -> (Prediction, RecurrentState) {
         let [b, _, _, _] = obs.image.dims();
         let k = self.points;
         let points_encoded = self
@@ -237,7 +291,8 @@ impl DplModel {
         let points_predicted = out
             .pop()
             .map_or_else(|| points_encoded.clone(), |p| p.reshape([b, k, 2]));
-        let image = self.decoder.forward(points_predicted.clone(), features);
+        let image = (decode == Decode::Image)
+            .then(|| self.decoder.forward(points_predicted.clone(), features));
         (
             Prediction {
                 image,
@@ -385,7 +440,7 @@ mod tests {
                 torques: at::<3, 2>(&data.torques, 0),
             };
             let (p, _) = model.step(&obs, &model.zero_state(2, &d));
-            assert_eq!(p.image.dims(), [2, 3, 64, 64]);
+            assert_eq!(p.image.map(|i| i.dims()), Some([2, 3, 64, 64]));
             assert_eq!(p.points_encoded.dims(), [2, 4, 2]);
             assert_eq!(p.points_predicted.dims(), [2, 4, 2]);
             assert_eq!(p.joints.dims(), [2, 8]);
@@ -426,7 +481,7 @@ mod tests {
                 );
                 close(
                     at::<5, 4>(&out.images, s).reshape([2, 3 * 64 * 64]),
-                    p.image.reshape([2, 3 * 64 * 64]),
+                    p.image.unwrap().reshape([2, 3 * 64 * 64]),
                     "image",
                 );
             }

@@ -4,10 +4,14 @@
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::data::{Normalization, denormalize_rows, hwc_to_chw, normalize_rows};
-use crate::model::{DplModel, Observation, Prediction};
+use crate::model::{Decode, DplModel, Observation, Prediction};
 use crate::recurrent::{RecurrentState, Variant};
 use burn::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 use thiserror::Error;
+
+/// The identity of the next model loaded by [`Policy::from_checkpoint`].
+static NEXT_MODEL: AtomicU64 = AtomicU64::new(0);
 
 /// Errors of [`Policy::step`].
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -31,6 +35,14 @@ pub enum PolicyError {
     /// Input mixing outside [0, 1].
     #[error("input mixing α = {0} must lie in [0, 1]")]
     Alpha(f64),
+    /// A batched step given a different number of observations than policies.
+    #[error("a batched step of {policies} policies was given {observations} observations")]
+    Batch {
+        /// Policies.
+        policies: usize,
+        /// Observations.
+        observations: usize,
+    },
 }
 
 /// One observation in raw units.
@@ -58,7 +70,8 @@ pub struct PolicyOutput {
     pub torques: Vec<f32>,
     /// The next command in normalised units ([0.1, 0.9] over the training data).
     pub commands_normalized: Vec<f32>,
-    /// Predicted next image, `[s, s, 3]` bytes.
+    /// Predicted next image, `[s, s, 3]` bytes (empty when the step skipped the decoder,
+    /// [`Decode::Skip`]).
     pub image: Vec<u8>,
     /// Points encoded from the observed image, `[k]` of (x, y).
     pub points_encoded: Vec<[f32; 2]>,
@@ -72,6 +85,8 @@ pub struct PolicyOutput {
 #[derive(Debug)]
 pub struct Policy {
     model: DplModel,
+    /// Policies with the same identity hold the same weights ([`Policy::replicate`]).
+    model_id: u64,
     normalization: Normalization,
     variant: Variant,
     points: usize,
@@ -101,6 +116,7 @@ impl Policy {
         let state = model.zero_state(1, &device);
         Ok(Self {
             model,
+            model_id: NEXT_MODEL.fetch_add(1, Ordering::Relaxed),
             normalization: checkpoint.meta.normalization.clone(),
             variant: m.variant,
             points: m.points,
@@ -113,6 +129,27 @@ impl Policy {
             previous: None,
             device,
         })
+    }
+
+    /// Another policy of the same model (its weights shared, not copied), as
+    /// [`Self::from_checkpoint`] of the same checkpoint gives it: zero state, α = 1. Replicas
+    /// step together in one batch ([`Self::step_batch`]).
+    pub fn replicate(&self) -> Self {
+        Self {
+            model: self.model.clone(),
+            model_id: self.model_id,
+            normalization: self.normalization.clone(),
+            variant: self.variant,
+            points: self.points,
+            image_size: self.image_size,
+            joint_dim: self.joint_dim,
+            other_dim: self.other_dim,
+            modality: self.modality.clone(),
+            alpha: 1.0,
+            state: self.model.zero_state(1, &self.device),
+            previous: None,
+            device: self.device.clone(),
+        }
     }
 
     /// Input mixing `x = α·observed + (1 − α)·predicted` on the joint modalities (commands,
@@ -171,11 +208,68 @@ impl Policy {
     /// One control step: the observation normalised (and mixed with the last prediction
     /// when α < 1), the model stepped once, its predictions denormalised.
     pub fn step(&mut self, obs: &RawObservation<'_>) -> Result<PolicyOutput, PolicyError> {
+        self.step_with(obs, Decode::Image)
+    }
+
+    /// [`Self::step`], the image decoder run or skipped as `decode` says.
+    pub fn step_with(
+        &mut self,
+        obs: &RawObservation<'_>,
+        decode: Decode,
+    ) -> Result<PolicyOutput, PolicyError> {
         let inputs = self.inputs(obs)?;
         let observation = self.observation(obs.image, &inputs);
-        let (pred, state) = self.model.step(&observation, &self.state);
+        let (pred, state) = self.model.step_with(&observation, &self.state, decode);
         self.state = state;
         self.output(pred)
+    }
+
+    /// One control step of several policies, policy k observing `observations[k]`: the
+    /// replicas of one model ([`Self::replicate`]) step as one batch of the model, and each
+    /// answers what [`Self::step_with`] alone answers, bit for bit (a row of the model's
+    /// batch depends on its own inputs only). A refused observation fails only its policy,
+    /// whose state stays as it was.
+    pub fn step_batch(
+        policies: &mut [&mut Self],
+        observations: &[RawObservation<'_>],
+        decode: Decode,
+    ) -> Vec<Result<PolicyOutput, PolicyError>> {
+        if policies.len() != observations.len() {
+            let e = PolicyError::Batch {
+                policies: policies.len(),
+                observations: observations.len(),
+            };
+            return policies.iter().map(|_| Err(e.clone())).collect();
+        }
+        let mut results: Vec<Option<Result<PolicyOutput, PolicyError>>> =
+            policies.iter().map(|_| None).collect();
+        let mut groups: Vec<(u64, Vec<(usize, Observation)>)> = Vec::new();
+        for (k, (policy, obs)) in policies.iter().zip(observations).enumerate() {
+            match policy.inputs(obs) {
+                Ok(inputs) => {
+                    let row = (k, policy.observation(obs.image, &inputs));
+                    match groups.iter_mut().find(|g| g.0 == policy.model_id) {
+                        Some(g) => g.1.push(row),
+                        None => groups.push((policy.model_id, vec![row])),
+                    }
+                }
+                Err(e) => results[k] = Some(Err(e)),
+            }
+        }
+        for (_, rows) in groups {
+            let (ks, obs): (Vec<usize>, Vec<Observation>) = rows.into_iter().unzip();
+            let state =
+                RecurrentState::cat(&ks.iter().map(|&k| &policies[k].state).collect::<Vec<_>>());
+            let lead = &policies[ks[0]];
+            let (pred, next) = lead
+                .model
+                .step_with(&Observation::cat(&obs), &state, decode);
+            for ((k, p), s) in ks.into_iter().zip(pred.rows()).zip(next.rows()) {
+                policies[k].state = s;
+                results[k] = Some(policies[k].output(p));
+            }
+        }
+        results.into_iter().flatten().collect()
     }
 
     /// The low-dimensional inputs, checked, normalised and mixed.
@@ -274,13 +368,16 @@ impl Policy {
         {
             return Err(PolicyError::NonFiniteOutput("attention point"));
         }
-        let chw = tensor_vec(pred.image);
-        let mut image = vec![0u8; s * s * 3];
-        for p in 0..s * s {
-            for c in 0..3 {
-                image[p * 3 + c] = (chw[c * s * s + p].clamp(0.0, 1.0) * 255.0).round() as u8;
+        let image = pred.image.map_or_else(Vec::new, |t| {
+            let chw = tensor_vec(t);
+            let mut image = vec![0u8; s * s * 3];
+            for p in 0..s * s {
+                for c in 0..3 {
+                    image[p * 3 + c] = (chw[c * s * s + p].clamp(0.0, 1.0) * 255.0).round() as u8;
+                }
             }
-        }
+            image
+        });
         let hidden = self
             .state
             .cells

@@ -183,6 +183,42 @@ pub struct RecurrentState {
     pub cells: Vec<CellState>,
 }
 
+impl RecurrentState {
+    /// The states of several batches stacked into one batch, in the order given (every
+    /// state of the same part).
+    pub fn cat(states: &[&Self]) -> Self {
+        let cells = states.first().map_or(0, |s| s.cells.len());
+        let stack = |f: fn(&CellState) -> &Tensor<2>, i: usize| {
+            Tensor::cat(states.iter().map(|s| f(&s.cells[i]).clone()).collect(), 0)
+        };
+        Self {
+            cells: (0..cells)
+                .map(|i| CellState {
+                    h: stack(|c| &c.h, i),
+                    c: stack(|c| &c.c, i),
+                })
+                .collect(),
+        }
+    }
+
+    /// The state of each row of the batch, as a batch of one each.
+    pub fn rows(&self) -> Vec<Self> {
+        let b = self.cells.first().map_or(0, |c| c.h.dims()[0]);
+        (0..b)
+            .map(|r| Self {
+                cells: self
+                    .cells
+                    .iter()
+                    .map(|c| CellState {
+                        h: c.h.clone().narrow(0, r, 1),
+                        c: c.c.clone().narrow(0, r, 1),
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
+}
+
 impl RecurrentConfig {
     /// Sizes of the modalities: points 2K, commands, joints, the other modality m.
     pub fn modality_dims(&self) -> Vec<usize> {

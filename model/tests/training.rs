@@ -7,8 +7,8 @@ use dpl_model::checkpoint::CheckpointError;
 use dpl_model::data::NoiseConfig;
 use dpl_model::synthetic::{moving_blob_sequences, moving_blob_sequences_with};
 use dpl_model::{
-    Checkpoint, DplConfig, DplModel, Policy, RawObservation, TaskMetadata, TrainConfig, Trainer,
-    Variant,
+    Checkpoint, Decode, DplConfig, DplModel, Policy, RawObservation, TaskMetadata, TrainConfig,
+    Trainer, Variant,
 };
 
 /// Small images keep the tests fast; the model is otherwise the Table-I one.
@@ -406,4 +406,87 @@ fn the_other_modality_has_its_own_width() {
         })
         .unwrap_err();
     assert!(err.to_string().contains("torques"), "{err}");
+}
+
+/// Replicas of a model step as one batch, and each row is what that policy answers alone,
+/// bit for bit: for every variant, with the rows' observations all different, a row with
+/// input mixing, a policy of another model in the same call (its own batch), and a row
+/// whose observation is refused (only it fails; its state stays as it was). Skipping the
+/// decoder changes nothing but the image.
+#[test]
+fn a_batched_step_is_each_policy_stepped_alone() {
+    for variant in [Variant::Single, Variant::Separate, Variant::SensoryUnion] {
+        let ckpt = |seed| {
+            let (t, _) = trainer(variant, seed, 1);
+            Checkpoint::from_trainer(&t, &task(), false).unwrap()
+        };
+        let (a, b) = (ckpt(11), ckpt(12));
+        let load = |c: &Checkpoint| Policy::from_checkpoint(c, &Device::default()).unwrap();
+        let lead = load(&a);
+        // Rows 0–3 replicas of model a, row 4 model b; row 2 mixes its inputs.
+        let mut batched: Vec<Policy> = (0..4).map(|_| lead.replicate()).collect();
+        batched.push(load(&b));
+        let mut alone: Vec<Policy> = (0..4).map(|_| load(&a)).collect();
+        alone.push(load(&b));
+        for p in [&mut batched[2], &mut alone[2]] {
+            p.set_mixing(0.5).unwrap();
+        }
+        let image = |k: usize, t: usize| -> Vec<u8> {
+            (0..SIZE * SIZE * 3)
+                .map(|i| ((i * (k + 3) + 17 * t) % 251) as u8)
+                .collect()
+        };
+        let row = |k: usize, t: usize| vec![0.05 * k as f32 + 0.01 * t as f32; 8];
+        for t in 0..4 {
+            let images: Vec<Vec<u8>> = (0..5).map(|k| image(k, t)).collect();
+            let rows: Vec<Vec<f32>> = (0..5).map(|k| row(k, t)).collect();
+            // At step 1, row 3 observes 7 joints: refused.
+            let short = vec![0.0f32; 7];
+            let obs: Vec<RawObservation<'_>> = (0..5)
+                .map(|k| RawObservation {
+                    image: &images[k],
+                    commands: &rows[k],
+                    joints: if t == 1 && k == 3 { &short } else { &rows[k] },
+                    torques: &rows[(k + 1) % 5],
+                })
+                .collect();
+            let decode = if t == 2 { Decode::Image } else { Decode::Skip };
+            let mut refs: Vec<&mut Policy> = batched.iter_mut().collect();
+            let got = Policy::step_batch(&mut refs, &obs, decode);
+            for (k, (got, p)) in got.into_iter().zip(&mut alone).enumerate() {
+                let want = p.step_with(&obs[k], decode);
+                match (got, want) {
+                    (Ok(g), Ok(w)) => {
+                        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(
+                            bits(&g.commands),
+                            bits(&w.commands),
+                            "{variant:?} t{t} row {k}"
+                        );
+                        assert_eq!(g, w, "{variant:?} t{t} row {k}");
+                        assert_eq!(g.image.is_empty(), decode == Decode::Skip);
+                    }
+                    (Err(g), Err(w)) => {
+                        assert_eq!((t, k), (1, 3));
+                        assert_eq!(g, w);
+                    }
+                    (g, w) => panic!("{variant:?} t{t} row {k}: {g:?} vs {w:?}"),
+                }
+            }
+        }
+    }
+    let (t, _) = trainer(Variant::Single, 1, 1);
+    let mut p = Policy::from_checkpoint(
+        &Checkpoint::from_trainer(&t, &task(), false).unwrap(),
+        &Device::default(),
+    )
+    .unwrap();
+    let err = Policy::step_batch(&mut [&mut p], &[], Decode::Skip);
+    assert!(
+        err[0]
+            .as_ref()
+            .unwrap_err()
+            .to_string()
+            .contains("1 policies was given 0")
+    );
 }

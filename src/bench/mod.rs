@@ -187,6 +187,8 @@ pub struct RolloutResult {
     pub wall_seconds: f64,
     /// Trials run.
     pub trials: usize,
+    /// Where the batched loop's wall time went (`null` for the sequential loop).
+    pub phases: Option<crate::closed_loop::rollout::PhaseTimes>,
 }
 
 /// `dpl bench rollout`.
@@ -198,8 +200,9 @@ pub struct RolloutBench {
 
 /// Simulated seconds per wall second of a `trials`-trial evaluation (physics, rendering
 /// and the Table-I model (iii) at 64×64 with untrained weights): each trial alone on one
-/// thread and on all cores, then all trials in lockstep on all cores. Only the trials are
-/// timed (not the demonstrator's references).
+/// thread and on all cores, then all trials in lockstep on all cores, with the lockstep
+/// loop's phases (rendering, the batched model steps, the rest of the control periods).
+/// Only the trials are timed (not the demonstrator's references).
 pub fn rollout(task_name: &str, trials: usize) -> Result<RolloutBench, Error> {
     if trials == 0 {
         return Err(Error::Run("--trials must be > 0".into()));
@@ -229,15 +232,13 @@ pub fn rollout(task_name: &str, trials: usize) -> Result<RolloutBench, Error> {
             references: Some(std::sync::Arc::clone(&references)),
             ..EvalOptions::default()
         };
+        crate::closed_loop::rollout::reset_phase_times();
         let r = evaluate(&ckpt, task.name(), &options)?;
+        let batched = batching != Batching::Sequential;
         results.push(RolloutResult {
+            phases: batched.then(crate::closed_loop::rollout::phase_times),
             task: task.name().into(),
-            stepping: if batching == Batching::Sequential {
-                "sequential"
-            } else {
-                "batched"
-            }
-            .into(),
+            stepping: if batched { "batched" } else { "sequential" }.into(),
             threads,
             realtime_factor: r.realtime_factor,
             wall_seconds: r.wall_seconds,

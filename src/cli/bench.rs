@@ -19,7 +19,8 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 36)]
         trials: usize,
         /// Print JSON: {"results": [{"task", "loop", "threads", "realtime_factor",
-        /// "wall_seconds", "trials"}]}.
+        /// "wall_seconds", "trials", "phases"}]}; the batched loop's phases {"render",
+        /// "control", "controllers"} in wall seconds.
         #[arg(long)]
         json: bool,
     },
@@ -175,17 +176,7 @@ fn emit(json: bool, value: &impl serde::Serialize, text: impl FnOnce()) -> anyho
 /// Runs a `dpl bench` command.
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
-        BenchCommand::Rollout { task, trials, json } => {
-            let r = bench::rollout(&task, trials)?;
-            emit(json, &r, || {
-                for x in &r.results {
-                    println!(
-                        "rollout: {} {} on {} thread(s): {:.2} simulated s per wall s ({} trials, {:.1} s wall)",
-                        x.task, x.stepping, x.threads, x.realtime_factor, x.trials, x.wall_seconds
-                    );
-                }
-            })
-        }
+        BenchCommand::Rollout { task, trials, json } => rollout(&task, trials, json),
         BenchCommand::Train {
             backends,
             kernels,
@@ -328,4 +319,26 @@ fn print_breakdown(r: &bench::TrainBench) {
             );
         }
     }
+}
+
+/// `dpl bench rollout`.
+fn rollout(task: &str, trials: usize, json: bool) -> anyhow::Result<()> {
+    let r = bench::rollout(task, trials)?;
+    emit(json, &r, || {
+        for x in &r.results {
+            println!(
+                "rollout: {} {} on {} thread(s): {:.2} simulated s per wall s ({} trials, {:.1} s wall)",
+                x.task, x.stepping, x.threads, x.realtime_factor, x.trials, x.wall_seconds
+            );
+            if let Some(p) = &x.phases {
+                println!(
+                    "  rendering {:.1} s, control periods {:.1} s (of them the controllers' steps {:.1} s, physics and the rest {:.1} s)",
+                    p.render,
+                    p.control,
+                    p.controllers,
+                    p.control - p.controllers
+                );
+            }
+        }
+    })
 }

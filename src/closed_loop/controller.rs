@@ -6,7 +6,8 @@
 //! (robomimic's "playback with actions").
 
 use crate::Error;
-use dpl_model::{Policy, RawObservation};
+use dpl_model::policy::PolicyError;
+use dpl_model::{Decode, Policy, PolicyOutput, RawObservation};
 use dpl_tasks::Modality;
 
 /// One control step's answer of a [`Controller`].
@@ -52,6 +53,40 @@ pub trait Controller {
     }
     /// One control step.
     fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error>;
+    /// One control step of several controllers, controller k observing
+    /// `observations[k]`, each answering what its own [`Controller::step`] answers. The
+    /// default steps them one by one; a trained [`Policy`] steps its replicas as one batch.
+    fn step_all(
+        controllers: &mut [&mut Self],
+        observations: &[RawObservation<'_>],
+    ) -> Vec<Result<Step, Error>>
+    where
+        Self: Sized,
+    {
+        controllers
+            .iter_mut()
+            .zip(observations)
+            .map(|(c, o)| c.step(o))
+            .collect()
+    }
+}
+
+/// A policy's answer as a control step: a non-finite output is the episode's fault, not
+/// an error.
+fn policy_step(out: Result<PolicyOutput, PolicyError>) -> Result<Step, Error> {
+    let out = match out {
+        Ok(o) => o,
+        Err(PolicyError::NonFiniteOutput(_)) => return Ok(Step::NonFinite),
+        Err(e) => return Err(e.into()),
+    };
+    let commands = std::array::from_fn(|i| out.commands.get(i).copied().unwrap_or(f32::NAN));
+    Ok(Step::Command(Control {
+        commands,
+        gripper: out.commands_normalized.get(7).copied().unwrap_or(f32::NAN),
+        points_encoded: out.points_encoded,
+        points_predicted: out.points_predicted,
+        hidden: out.hidden,
+    }))
 }
 
 impl Controller for Policy {
@@ -77,20 +112,21 @@ impl Controller for Policy {
         crate::run::checkpoint_modality(Policy::modality(self))
     }
 
+    /// The step without the image decoder: nothing in the closed loop reads the predicted
+    /// image.
     fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error> {
-        let out = match Policy::step(self, observation) {
-            Ok(o) => o,
-            Err(dpl_model::policy::PolicyError::NonFiniteOutput(_)) => return Ok(Step::NonFinite),
-            Err(e) => return Err(e.into()),
-        };
-        let commands = std::array::from_fn(|i| out.commands.get(i).copied().unwrap_or(f32::NAN));
-        Ok(Step::Command(Control {
-            commands,
-            gripper: out.commands_normalized.get(7).copied().unwrap_or(f32::NAN),
-            points_encoded: out.points_encoded,
-            points_predicted: out.points_predicted,
-            hidden: out.hidden,
-        }))
+        policy_step(Policy::step_with(self, observation, Decode::Skip))
+    }
+
+    /// One batched model step for the replicas of each model ([`Policy::step_batch`]).
+    fn step_all(
+        controllers: &mut [&mut Self],
+        observations: &[RawObservation<'_>],
+    ) -> Vec<Result<Step, Error>> {
+        Policy::step_batch(controllers, observations, Decode::Skip)
+            .into_iter()
+            .map(policy_step)
+            .collect()
     }
 }
 

@@ -1,23 +1,28 @@
 //! Trials in lockstep: at every control instant the running episodes' cameras are
-//! rendered as the tiles of one pass, then each episode's controller observes and acts and
-//! its physics steps to the next control instant, all episodes in parallel on the current
-//! rayon pool. Episodes that end drop out; the others go on.
+//! rendered as the tiles of one pass, the controllers step together (a trained model's
+//! replicas as one batched model step per thread, [`Controller::step_all`]), then each
+//! episode applies its command and its physics steps to the next control instant, all
+//! episodes in parallel on the current rayon pool. Episodes that end drop out; the others
+//! go on.
 //!
 //! Nothing an episode computes depends on the others: each has its own world and its own
-//! controller, a tile is byte for byte the frame rendered alone, and the physics of a world
-//! runs on one thread whichever it is. So a trial is what [`super::rollout`] gives for it
-//! alone, whatever the batch, its order or the number of threads.
+//! controller state, a tile is byte for byte the frame rendered alone, a row of a batched
+//! model step is bit for bit the step alone, and the physics of a world runs on one thread
+//! whichever it is. So a trial is what [`super::rollout`] gives for it alone, whatever the
+//! batch, its order or the number of threads.
 
-use super::episode::{Ending, Episode, Views};
+use super::episode::{Ending, Episode, Observed, Views};
 use super::trial::{RolloutOptions, Trial};
 use crate::Error;
-use crate::closed_loop::controller::Controller;
+use crate::closed_loop::controller::{Controller, Step};
 use crate::parallel::catch_panic;
 use dpl_model::{Checkpoint, Policy};
 use dpl_sim::World;
 use dpl_sim::render::{Camera, Frame, Renderer, RendererConfig};
 use dpl_tasks::{FailureKind, Placement, Task};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
 
 /// One trial of a batch: what [`super::rollout`] takes besides the task, the controller
 /// and the renderer.
@@ -34,16 +39,16 @@ pub struct BatchTrial<'p> {
 }
 
 /// What a batch of `width` trials of a model needs on a pool of `threads`: a policy per
-/// trial and a renderer per thread (at most one per trial).
+/// trial (replicas of one model, so that they step as one batch) and a renderer per
+/// thread (at most one per trial).
 pub fn model_workers(
     ckpt: &Checkpoint,
     width: usize,
     threads: usize,
 ) -> Result<(Vec<Policy>, Vec<Renderer>), Error> {
     let device = dpl_model::burn::prelude::Device::default();
-    let policies = (0..width)
-        .map(|_| Policy::from_checkpoint(ckpt, &device))
-        .collect::<Result<Vec<_>, _>>()?;
+    let lead = Policy::from_checkpoint(ckpt, &device)?;
+    let policies = (0..width).map(|_| lead.replicate()).collect();
     let renderers = (0..threads.clamp(1, width.max(1)))
         .map(|_| Renderer::new(RendererConfig::default()))
         .collect::<Result<Vec<_>, _>>()?;
@@ -101,16 +106,14 @@ pub fn rollout_batch<C: Controller + Send>(
     }
     while !slots.is_empty() {
         end_due(&mut slots, trials, &mut done);
-        render(&mut slots, renderers, trials, &mut done);
-        let outcomes: Vec<_> = slots
-            .par_iter_mut()
-            .map(|s| {
-                let views = std::mem::take(&mut s.views);
-                flatten(catch_panic(|| {
-                    s.episode.control_period(&mut *s.controller, views)
-                }))
-            })
-            .collect();
+        {
+            let _render = PHASES.render.time();
+            render(&mut slots, renderers, trials, &mut done);
+        }
+        let outcomes = {
+            let _control = PHASES.control.time();
+            control(&mut slots)
+        };
         let mut running = Vec::with_capacity(slots.len());
         for (slot, outcome) in slots.into_iter().zip(outcomes) {
             let t = &trials[slot.at];
@@ -125,9 +128,134 @@ pub fn rollout_batch<C: Controller + Send>(
     Ok(done.into_iter().flatten().collect())
 }
 
+/// Wall time a process's lockstep batches spent in their phases, summed over every batch
+/// since the last [`reset_phase_times`] (for `dpl bench rollout`).
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Rendering the cameras as tiles (s).
+    pub render: f64,
+    /// The control periods: the controllers' steps, then each episode acting and stepping
+    /// its physics to the next control instant (s).
+    pub control: f64,
+    /// Of the control periods, the controllers' steps (s); the rest is physics (and
+    /// applying the commands, recording).
+    pub controllers: f64,
+}
+
+/// A phase's running total in nanoseconds.
+struct Phase(AtomicU64);
+
+/// Adds the time until it is dropped to its phase.
+struct Timed<'p>(&'p Phase, Instant);
+
+impl Phase {
+    fn time(&self) -> Timed<'_> {
+        Timed(self, Instant::now())
+    }
+
+    fn seconds(&self) -> f64 {
+        self.0.load(Ordering::Relaxed) as f64 * 1e-9
+    }
+}
+
+impl Drop for Timed<'_> {
+    fn drop(&mut self) {
+        let ns = u64::try_from(self.1.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        self.0.0.fetch_add(ns, Ordering::Relaxed);
+    }
+}
+
+struct Phases {
+    render: Phase,
+    control: Phase,
+    controllers: Phase,
+}
+
+static PHASES: Phases = Phases {
+    render: Phase(AtomicU64::new(0)),
+    control: Phase(AtomicU64::new(0)),
+    controllers: Phase(AtomicU64::new(0)),
+};
+
+/// The phases' totals since the last [`reset_phase_times`].
+pub fn phase_times() -> PhaseTimes {
+    PhaseTimes {
+        render: PHASES.render.seconds(),
+        control: PHASES.control.seconds(),
+        controllers: PHASES.controllers.seconds(),
+    }
+}
+
+/// Sets the phases' totals to zero.
+pub fn reset_phase_times() {
+    for p in [&PHASES.render, &PHASES.control, &PHASES.controllers] {
+        p.0.store(0, Ordering::Relaxed);
+    }
+}
+
+/// A fault of an episode: its class and message.
+type Fault = (FailureKind, String);
+
+/// One control period of every running episode: the controllers step together, then each
+/// episode acts on its answer and steps its physics, in parallel. The end each episode
+/// came to in the period, or its fault.
+fn control<C: Controller + Send>(
+    slots: &mut [Slot<'_, '_, C>],
+) -> Vec<Result<Option<Ending>, Fault>> {
+    let observed: Vec<Observed> = slots.iter().map(|s| s.episode.observe()).collect();
+    let views: Vec<Views> = slots
+        .iter_mut()
+        .map(|s| std::mem::take(&mut s.views))
+        .collect();
+    let steps = {
+        let mut controllers: Vec<&mut C> = slots.iter_mut().map(|s| &mut *s.controller).collect();
+        let observations: Vec<_> = observed.iter().zip(&views).map(|(o, v)| o.raw(v)).collect();
+        let _controllers = PHASES.controllers.time();
+        step_all(&mut controllers, &observations)
+    };
+    slots
+        .par_iter_mut()
+        .zip(observed)
+        .zip(views)
+        .zip(steps)
+        .map(|(((s, observed), views), step)| {
+            let step = step?;
+            flatten(catch_panic(|| s.episode.act(&observed, step, views)))
+        })
+        .collect()
+}
+
+/// The controllers' answers: one [`Controller::step_all`] per thread of the pool, over a
+/// contiguous share of the controllers (the model's kernels run on the calling thread, so
+/// one batch of all would leave the other cores idle). A panic fails the share it
+/// happened in.
+fn step_all<C: Controller + Send>(
+    controllers: &mut [&mut C],
+    observations: &[dpl_model::RawObservation<'_>],
+) -> Vec<Result<Step, Fault>> {
+    let per = controllers
+        .len()
+        .div_ceil(rayon::current_num_threads().max(1))
+        .max(1);
+    controllers
+        .par_chunks_mut(per)
+        .zip(observations.par_chunks(per))
+        .flat_map_iter(|(cs, os)| match catch_panic(|| C::step_all(cs, os)) {
+            Ok(steps) => steps
+                .into_iter()
+                .map(|s| s.map_err(|e| (FailureKind::Error, e.to_string())))
+                .collect::<Vec<_>>(),
+            Err(message) => cs
+                .iter()
+                .map(|_| Err((FailureKind::Panic, message.clone())))
+                .collect(),
+        })
+        .collect()
+}
+
 /// A guarded call's result with its fault classified: an error or a panic, with the
 /// message.
-fn flatten<T>(r: Result<Result<T, Error>, String>) -> Result<T, (FailureKind, String)> {
+fn flatten<T>(r: Result<Result<T, Error>, String>) -> Result<T, Fault> {
     match r {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err((FailureKind::Error, e.to_string())),

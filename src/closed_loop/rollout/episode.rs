@@ -37,6 +37,27 @@ pub(super) struct Views {
 /// How an episode ended: success, or a failure class.
 pub(super) type Ending = Option<FailureKind>;
 
+/// What the controller observes at a control instant besides the image: the measured
+/// joints, the last command and the other modality m.
+#[derive(Debug)]
+pub(super) struct Observed {
+    measured: [f32; 8],
+    commanded: [f32; 8],
+    other: Vec<f32>,
+}
+
+impl Observed {
+    /// The controller's observation, the image from `views`.
+    pub(super) fn raw<'a>(&'a self, views: &'a Views) -> RawObservation<'a> {
+        RawObservation {
+            image: views.task.as_ref().map_or(&[][..], |f| f.as_raw()),
+            commands: &self.commanded,
+            joints: &self.measured,
+            torques: &self.other,
+        }
+    }
+}
+
 /// What an episode records as it runs.
 #[derive(Debug, Default)]
 struct Record {
@@ -228,7 +249,35 @@ impl<'t> Episode<'t> {
         controller: &mut dyn Controller,
         views: Views,
     ) -> Result<Option<Ending>, Error> {
-        if let Some(end) = self.control(controller, views)? {
+        let observed = self.observe();
+        let step = controller.step(&observed.raw(&views))?;
+        self.act(&observed, step, views)
+    }
+
+    /// What the controller observes at this control instant (besides the image).
+    pub(super) fn observe(&self) -> Observed {
+        let (measured, commanded, torques) = self.observed_signals();
+        let other = self
+            .modality
+            .rows(&torques, &self.observed_wrench(), 1)
+            .unwrap_or_default();
+        Observed {
+            measured,
+            commanded,
+            other,
+        }
+    }
+
+    /// The rest of the control period once the controller has answered `step` to
+    /// `observed`: its command applied (or the episode's end at a non-finite one), then the
+    /// physics stepped to the next control instant. The episode's end, if it came.
+    pub(super) fn act(
+        &mut self,
+        observed: &Observed,
+        step: Step,
+        views: Views,
+    ) -> Result<Option<Ending>, Error> {
+        if let Some(end) = self.control(observed, step, views)? {
             return Ok(Some(end));
         }
         loop {
@@ -244,25 +293,15 @@ impl<'t> Episode<'t> {
     /// a non-finite one.
     fn control(
         &mut self,
-        controller: &mut dyn Controller,
+        observed: &Observed,
+        step: Step,
         views: Views,
     ) -> Result<Option<Ending>, Error> {
-        let (measured, commanded, torques) = self.observed_signals();
-        let other = self
-            .modality
-            .rows(&torques, &self.observed_wrench(), 1)
-            .unwrap_or_default();
-        let observation = RawObservation {
-            image: views.task.as_ref().map_or(&[][..], |f| f.as_raw()),
-            commands: &commanded,
-            joints: &measured,
-            torques: &other,
-        };
-        let out = match controller.step(&observation)? {
+        let out = match step {
             Step::Command(out) if out.commands.iter().all(|v| v.is_finite()) => out,
             _ => return Ok(Some(Some(FailureKind::NanOutput))),
         };
-        self.record_step(&measured, &out);
+        self.record_step(&observed.measured, &out);
         if let (Some(frame), Some(bird)) = (&views.task, views.birdseye)
             && self.options.frames
         {

@@ -35,7 +35,9 @@ pub mod env;
 mod episode;
 mod trial;
 
-pub use batch::{BatchTrial, model_workers, rollout_batch};
+pub use batch::{
+    BatchTrial, PhaseTimes, model_workers, phase_times, reset_phase_times, rollout_batch,
+};
 pub use episode::{GRIPPER_CLOSE, GRIPPER_OPEN};
 pub use trial::{GripperInput, RolloutOptions, Trial};
 
