@@ -15,7 +15,13 @@ demonstrations as numpy arrays.
 from ._core import DplError, task_names
 from .data import demos
 from .envs import ENV_IDS, DplEnv, register_envs
-from .policies import ScriptedPolicy, TrainedPolicy, load_policy, scripted_policy
+from .policies import (
+    ScriptedPolicy,
+    TrainedPolicy,
+    VectorTrainedPolicy,
+    load_policy,
+    scripted_policy,
+)
 from .vector import DplVectorEnv
 
 register_envs()
@@ -27,6 +33,7 @@ __all__ = [
     "ENV_IDS",
     "ScriptedPolicy",
     "TrainedPolicy",
+    "VectorTrainedPolicy",
     "demos",
     "load_policy",
     "register_envs",

@@ -9,6 +9,7 @@ use dpl_testbed::closed_loop::controller::{CommandReplay, Controller, Step};
 use dpl_testbed::closed_loop::rollout::env::{
     self, Command, EnvOptions, Observation, Status, VecEnv,
 };
+use dpl_testbed::closed_loop::rollout::step_controllers;
 use dpl_testbed::pipeline::datasets::DemoSet;
 use dpl_testbed::run::{check_task, load_run};
 use pyo3::create_exception;
@@ -371,12 +372,13 @@ impl PyScriptedPolicy {
     }
 }
 
-/// A trained `dpl` run's model as a policy.
+/// A trained `dpl` run's model as the policy of `num_envs` environments: one replica of
+/// the model per environment, all stepped together (one batch of the model per thread).
 #[pyclass(module = "dpl_testbed._core", name = "TrainedPolicy")]
 struct PyTrainedPolicy {
-    /// Boxed: the model's state is aligned to 64 bytes, more than a Python object's
+    /// On the heap: the model's state is aligned to 64 bytes, more than a Python object's
     /// allocation guarantees for the struct stored inline in it.
-    policy: Mutex<Box<dpl_model::Policy>>,
+    policies: Mutex<Vec<dpl_model::Policy>>,
     task: String,
     image_size: usize,
     widths: (f64, f64),
@@ -387,10 +389,14 @@ struct PyTrainedPolicy {
 #[pymethods]
 impl PyTrainedPolicy {
     /// Loads `run` (a run directory: its selected.ckpt when `dpl select` chose one, else
-    /// model.ckpt; or a checkpoint file), refusing one trained on a task other than `task`.
+    /// model.ckpt; or a checkpoint file) for `num_envs` environments, refusing one trained
+    /// on a task other than `task`.
     #[new]
-    #[pyo3(signature = (run, task = None))]
-    fn new(py: Python<'_>, run: PathBuf, task: Option<String>) -> PyResult<Self> {
+    #[pyo3(signature = (run, task = None, num_envs = 1))]
+    fn new(py: Python<'_>, run: PathBuf, task: Option<String>, num_envs: usize) -> PyResult<Self> {
+        if num_envs == 0 {
+            return Err(err("num_envs must be >= 1"));
+        }
         let (policy, name) = py
             .detach(|| {
                 let ckpt = load_run(&run).map_err(|e| e.to_string())?;
@@ -410,7 +416,7 @@ impl PyTrainedPolicy {
             widths: Controller::gripper_widths(&policy),
             variant: policy.variant().name(),
             modality,
-            policy: Mutex::new(Box::new(policy)),
+            policies: Mutex::new((0..num_envs).map(|_| policy.replicate()).collect()),
         })
     }
 
@@ -444,15 +450,28 @@ impl PyTrainedPolicy {
         self.modality.name()
     }
 
-    /// Starts a new episode (clears the recurrent state).
-    fn reset(&self) -> PyResult<()> {
-        Controller::reset(&mut **lock(&self.policy)?);
+    /// Starts a new episode in environment `index` (every environment when `None`):
+    /// clears its recurrent state.
+    #[pyo3(signature = (index = None))]
+    fn reset(&self, index: Option<usize>) -> PyResult<()> {
+        let mut policies = lock(&self.policies)?;
+        let n = policies.len();
+        match index {
+            None => policies.iter_mut().for_each(Controller::reset),
+            Some(k) => Controller::reset(
+                policies
+                    .get_mut(k)
+                    .ok_or_else(|| err(format!("environment {k} of {n}")))?,
+            ),
+        }
         Ok(())
     }
 
-    /// The next action for an observation: the image's RGB bytes, the joints, commands and
-    /// torques as 8 float32 each and the wrench as 6 (little-endian bytes); the model takes
-    /// the torques, the wrench or both as its checkpoint says.
+    /// The next actions (8 float32 per environment) for one observation per environment:
+    /// the images' RGB bytes, the joints, commands and torques as 8 float32 each and the
+    /// wrench as 6 (little-endian bytes, environment after environment); the model takes
+    /// the torques, the wrench or both as its checkpoint says. Each environment's action
+    /// is bit for bit what a policy of its own would answer.
     fn act(
         &self,
         py: Python<'_>,
@@ -465,24 +484,62 @@ impl PyTrainedPolicy {
         let (j, c) = (floats(joints), floats(commands));
         let (t, w) = (floats(torques), floats(wrench));
         py.detach(|| {
+            let mut policies = lock(&self.policies).map_err(|e| e.to_string())?;
+            let n = policies.len();
+            let s = self.image_size;
+            for (what, got, width) in [
+                ("image bytes", image.len(), s * s * 3),
+                ("joints", j.len(), 8),
+                ("commands", c.len(), 8),
+                ("torques", t.len(), 8),
+                ("wrench values", w.len(), 6),
+            ] {
+                if got != n * width {
+                    return Err(format!(
+                        "{got} {what} for {n} environment(s): expected {}",
+                        n * width
+                    ));
+                }
+            }
             let other = self
                 .modality
-                .rows(&t, &w, 1)
+                .rows(&t, &w, n)
                 .ok_or("torques need 8 values, the wrench 6")?;
-            let observation = dpl_model::RawObservation {
-                image,
-                commands: &c,
-                joints: &j,
-                torques: &other,
-            };
-            let mut policy = lock(&self.policy).map_err(|e| e.to_string())?;
-            match Controller::step(&mut **policy, &observation).map_err(|e| e.to_string())? {
-                Step::Command(out) => Ok(out.commands.to_vec()),
-                Step::NonFinite => Err("the model produced a non-finite command".to_string()),
-            }
+            let m = other.len() / n;
+            let observations: Vec<_> = (0..n)
+                .map(|k| dpl_model::RawObservation {
+                    image: &image[k * s * s * 3..(k + 1) * s * s * 3],
+                    commands: &c[k * 8..(k + 1) * 8],
+                    joints: &j[k * 8..(k + 1) * 8],
+                    torques: &other[k * m..(k + 1) * m],
+                })
+                .collect();
+            step_policies(&mut policies, &observations)
         })
         .map_err(err)
     }
+}
+
+/// The next commands of `policies`, one observation each, as one flat list: one batched
+/// model step per thread ([`step_controllers`]).
+fn step_policies(
+    policies: &mut [dpl_model::Policy],
+    observations: &[dpl_model::RawObservation<'_>],
+) -> Result<Vec<f32>, String> {
+    let mut refs: Vec<&mut dpl_model::Policy> = policies.iter_mut().collect();
+    let steps = step_controllers(&mut refs, observations);
+    let mut actions = Vec::with_capacity(8 * steps.len());
+    for (k, step) in steps.into_iter().enumerate() {
+        match step.map_err(|(_, e)| format!("environment {k}: {e}"))? {
+            Step::Command(out) => actions.extend(out.commands),
+            Step::NonFinite => {
+                return Err(format!(
+                    "environment {k}: the model produced a non-finite command"
+                ));
+            }
+        }
+    }
+    Ok(actions)
 }
 
 /// The lower and upper bounds of an action (7 joint limits in rad, the gripper width in m).

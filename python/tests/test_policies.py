@@ -138,3 +138,48 @@ def test_an_insertion_run_acts_on_the_wrench(dpl_bin, tmp_path_factory):
     assert np.array_equal(second_action(torques), base)
     pushed = dict(obs, wrench=obs["wrench"] + np.array([0, 0, 8, 0, 0, 0], np.float32))
     assert not np.array_equal(second_action(pushed), base)
+
+
+def test_a_vector_policy_acts_as_one_policy_per_environment(smoke_run):
+    """A run loaded for a vector env of 3 answers [3, 8] actions, environment k's bit for
+    bit those of a single policy in a single env of the same seed (its model stepped in a
+    batch with the others'); resetting by mask restarts only those environments."""
+    n, steps = 3, 8
+    policy = dpl_testbed.load_policy(smoke_run, num_envs=n)
+    assert isinstance(policy, dpl_testbed.VectorTrainedPolicy) and policy.num_envs == n
+    envs = gym.make_vec("dpl/Picking-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                        image_size=policy.image_size, gripper_widths=policy.gripper_widths)
+    obs, info = envs.reset(seed=70)
+    policy.reset(info)
+    batched = []
+    for _ in range(steps):
+        actions = policy(obs)
+        assert actions.shape == (n, 8) and actions.dtype == np.float32
+        batched.append(actions)
+        obs, _, terminated, truncated, _ = envs.step(actions)
+        assert not (terminated | truncated).any()
+    for k in range(n):
+        single = dpl_testbed.load_policy(smoke_run)
+        env = gym.make("dpl/Picking-v0", image_size=policy.image_size,
+                       gripper_widths=policy.gripper_widths)
+        o, i = env.reset(seed=70 + k)
+        single.reset(i)
+        for t in range(steps):
+            a = single(o)
+            assert np.array_equal(a, batched[t][k]), (k, t)
+            o = env.step(a)[0]
+    # Restarting environment 1 alone: its next action is an episode's first again.
+    obs, info = envs.reset(seed=70)
+    policy.reset()
+    first = policy(obs)
+    policy(obs)
+    policy.reset(mask=np.array([False, True, False]))
+    again = policy(obs)
+    assert np.array_equal(again[1], first[1])
+    assert not np.array_equal(again[0], first[0])
+    with pytest.raises(ValueError, match=r"expected \(3, 8\)"):
+        policy({**obs, "joints": obs["joints"][:2]})
+    with pytest.raises(ValueError, match="mask"):
+        policy.reset(mask=[True])
+    with pytest.raises(ValueError, match="num_envs"):
+        dpl_testbed.load_policy(smoke_run, num_envs=0)

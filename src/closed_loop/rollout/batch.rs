@@ -194,7 +194,7 @@ pub fn reset_phase_times() {
 }
 
 /// A fault of an episode: its class and message.
-type Fault = (FailureKind, String);
+pub type Fault = (FailureKind, String);
 
 /// One control period of every running episode: the controllers step together, then each
 /// episode acts on its answer and steps its physics, in parallel. The end each episode
@@ -211,7 +211,7 @@ fn control<C: Controller + Send>(
         let mut controllers: Vec<&mut C> = slots.iter_mut().map(|s| &mut *s.controller).collect();
         let observations: Vec<_> = observed.iter().zip(&views).map(|(o, v)| o.raw(v)).collect();
         let _controllers = PHASES.controllers.time();
-        step_all(&mut controllers, &observations)
+        step_controllers(&mut controllers, &observations)
     };
     slots
         .par_iter_mut()
@@ -225,11 +225,11 @@ fn control<C: Controller + Send>(
         .collect()
 }
 
-/// The controllers' answers: one [`Controller::step_all`] per thread of the pool, over a
-/// contiguous share of the controllers (the model's kernels run on the calling thread, so
-/// one batch of all would leave the other cores idle). A panic fails the share it
-/// happened in.
-fn step_all<C: Controller + Send>(
+/// The controllers' answers, controller k observing `observations[k]`: one
+/// [`Controller::step_all`] per thread of the current rayon pool, over a contiguous share
+/// of the controllers (the model's kernels run on the calling thread, so one batch of all
+/// would leave the other cores idle). A panic fails the share it happened in.
+pub fn step_controllers<C: Controller + Send>(
     controllers: &mut [&mut C],
     observations: &[dpl_model::RawObservation<'_>],
 ) -> Vec<Result<Step, Fault>> {

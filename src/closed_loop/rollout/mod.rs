@@ -36,7 +36,8 @@ mod episode;
 mod trial;
 
 pub use batch::{
-    BatchTrial, PhaseTimes, model_workers, phase_times, reset_phase_times, rollout_batch,
+    BatchTrial, Fault, PhaseTimes, model_workers, phase_times, reset_phase_times, rollout_batch,
+    step_controllers,
 };
 pub use episode::{GRIPPER_CLOSE, GRIPPER_OPEN};
 pub use trial::{GripperInput, RolloutOptions, Trial};
