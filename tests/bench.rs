@@ -87,9 +87,26 @@ fn bench_physics_breakdown() {
         time("Rapier step"),
         time("collision detection") + time("island construction") + time("solver")
     ));
-    // The cube rests on the table: at least that pair is in contact at every step.
+    // The cube rests on the table: at least that pair is in contact at every step; the
+    // robot's links overlap their neighbours' bounding boxes.
     let pairs = &b["pairs"];
     assert!(pairs["other_other"].as_f64() >= Some(1.0), "{pairs}");
+    assert!(pairs["touching"].as_f64() >= Some(1.0), "{pairs}");
+    assert!(pairs["robot_robot"].as_f64() > Some(0.0), "{pairs}");
+    assert_eq!(v["levers"]["drop_self_pairs"], false);
+    // The levers: no robot self-pair left, the cube still on the table.
+    let v = bench(&[
+        "physics",
+        "--steps",
+        "20",
+        "--breakdown",
+        "--drop-self-pairs",
+        "--sleeping-props",
+    ]);
+    assert_eq!(v["levers"]["drop_self_pairs"], true);
+    assert_eq!(v["levers"]["sleeping_props"], true);
+    let pairs = &v["breakdown"]["pairs"];
+    assert_eq!(pairs["robot_robot"].as_f64(), Some(0.0), "{pairs}");
     assert!(pairs["touching"].as_f64() >= Some(1.0), "{pairs}");
 }
 

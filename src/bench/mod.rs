@@ -9,7 +9,7 @@ mod physics;
 mod train;
 
 pub use epoch::{EpochBench, EpochBenchOptions, EpochResult, epoch};
-pub use physics::{PairCounts, PhysicsBench, PhysicsBreakdown, PhysicsPart, physics};
+pub use physics::{Levers, PairCounts, PhysicsBench, PhysicsBreakdown, PhysicsPart, physics};
 pub use train::{
     Backend, Breakdown, BreakdownRow, TrainBench, TrainBenchOptions, TrainResult, train,
 };

@@ -6,7 +6,10 @@
 
 use crate::Error;
 use dpl_robots::panda::{self, Panda};
-use dpl_sim::rapier3d::prelude::{Collider, ColliderHandle, RigidBodyHandle};
+use dpl_sim::rapier3d::prelude::{
+    Collider, ColliderHandle, Group, InteractionGroups, InteractionTestMode, RigidBodyActivation,
+    RigidBodyHandle,
+};
 use dpl_sim::{Controller, World};
 use serde::Serialize;
 use std::collections::HashSet;
@@ -23,6 +26,8 @@ pub struct PhysicsBench {
     pub steps: usize,
     /// Rapier solver iterations per step (the testbed's setting: 4).
     pub solver_iterations: usize,
+    /// The levers applied to the benchmark's scene (none: the testbed's settings).
+    pub levers: Levers,
     /// Where a step goes (`--breakdown`), measured in a second run of the same steps with
     /// Rapier's counters on.
     pub breakdown: Option<PhysicsBreakdown>,
@@ -64,6 +69,17 @@ pub struct PhysicsBreakdown {
     pub pairs: PairCounts,
 }
 
+/// Changes to the benchmark's scene that measure what a physics lever is worth (neither is
+/// the testbed's setting: its grasps and props are validated without them).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Levers {
+    /// Collision groups that drop every pair of two robot colliders (the robot still meets
+    /// the table and the props).
+    pub drop_self_pairs: bool,
+    /// Props may sleep (Rapier's default thresholds) instead of staying awake.
+    pub sleeping_props: bool,
+}
+
 /// The benchmark's scene and the joint-space sinusoid its Panda tracks.
 struct Scene {
     world: World,
@@ -73,8 +89,14 @@ struct Scene {
 
 impl Scene {
     /// The scene after 200 warm-up steps: contacts and caches at their steady state.
-    fn warmed_up(dt: f64, solver_iterations: usize, counters: bool) -> Result<Self, Error> {
+    fn warmed_up(
+        dt: f64,
+        solver_iterations: usize,
+        levers: Levers,
+        counters: bool,
+    ) -> Result<Self, Error> {
         let mut scene = Self::new(dt, solver_iterations)?;
+        scene.apply(levers);
         if counters {
             let pipeline = &mut scene.world.physics_mut().physics_pipeline;
             pipeline.counters.enable();
@@ -97,6 +119,30 @@ impl Scene {
             robot,
             robot_bodies,
         })
+    }
+
+    /// Applies `levers` to the scene.
+    fn apply(&mut self, levers: Levers) {
+        let robot = &self.robot_bodies;
+        let physics = self.world.physics_mut();
+        if levers.drop_self_pairs {
+            let own = Group::GROUP_32;
+            let groups = InteractionGroups::new(own, !own, InteractionTestMode::And);
+            for &b in robot {
+                for &c in physics.bodies[b].colliders() {
+                    if let Some(collider) = physics.colliders.get_mut(c) {
+                        collider.set_collision_groups(groups);
+                    }
+                }
+            }
+        }
+        if levers.sleeping_props {
+            for (handle, body) in physics.bodies.iter_mut() {
+                if body.is_dynamic() && !robot.contains(&handle) {
+                    *body.activation_mut() = RigidBodyActivation::active();
+                }
+            }
+        }
     }
 
     /// Commands the sinusoid's next point; the servo acts in the step.
@@ -130,17 +176,19 @@ impl Scene {
 /// Physics steps per second of the Panda tracking a slow joint-space sinusoid above a 5 cm
 /// cube on the table (grasp-capable Rapier settings), one thread, after 200 warm-up steps;
 /// with `breakdown`, the same steps again with Rapier's counters on. `solver_iterations`
-/// other than 4 measures what the setting costs; the tasks' grasps are only validated at 4.
+/// other than 4 and the `levers` measure what a setting costs or saves; the tasks' grasps
+/// are only validated at 4 and without levers.
 pub fn physics(
     dt: f64,
     steps: usize,
     solver_iterations: usize,
+    levers: Levers,
     breakdown: bool,
 ) -> Result<PhysicsBench, Error> {
     if steps == 0 {
         return Err(Error::Run("--steps must be > 0".into()));
     }
-    let mut scene = Scene::warmed_up(dt, solver_iterations, false)?;
+    let mut scene = Scene::warmed_up(dt, solver_iterations, levers, false)?;
     let start = Instant::now();
     for _ in 0..steps {
         scene.step()?;
@@ -151,8 +199,9 @@ pub fn physics(
         dt,
         steps,
         solver_iterations,
+        levers,
         breakdown: breakdown
-            .then(|| break_down(dt, steps, solver_iterations))
+            .then(|| break_down(dt, steps, solver_iterations, levers))
             .transpose()?,
     })
 }
@@ -176,8 +225,13 @@ const PART_NAMES: [&str; 12] = [
 ];
 
 /// The breakdown: `steps` steps of a fresh scene (same warm-up) with Rapier's counters on.
-fn break_down(dt: f64, steps: usize, iterations: usize) -> Result<PhysicsBreakdown, Error> {
-    let mut scene = Scene::warmed_up(dt, iterations, true)?;
+fn break_down(
+    dt: f64,
+    steps: usize,
+    iterations: usize,
+    levers: Levers,
+) -> Result<PhysicsBreakdown, Error> {
+    let mut scene = Scene::warmed_up(dt, iterations, levers, true)?;
     let mut sums: Sums = Default::default();
     let mut pairs = PairCounts::default();
     for _ in 0..steps {

@@ -37,11 +37,20 @@ pub enum BenchCommand {
         /// other values measure what the setting costs).
         #[arg(long, default_value_t = 4)]
         solver_iterations: usize,
+        /// Lever: collision groups that drop every pair of two robot colliders (not the
+        /// testbed's setting; measures what the narrow phase's self-pairs cost).
+        #[arg(long)]
+        drop_self_pairs: bool,
+        /// Lever: let the props sleep (not the testbed's setting; measures what an awake
+        /// prop at rest costs).
+        #[arg(long)]
+        sleeping_props: bool,
         /// Also time each part of a step (servo, Rapier's broad phase, narrow phase,
         /// islands, solver, sensing) and count the narrow phase's collider pairs by kind.
         #[arg(long)]
         breakdown: bool,
-        /// Print JSON: {"steps_per_second", "dt", "steps", "breakdown": {"parts": [{"part",
+        /// Print JSON: {"steps_per_second", "dt", "steps", "solver_iterations", "levers",
+        /// "breakdown": {"parts": [{"part",
         /// "microseconds", "share"}], "pairs"}}.
         #[arg(long)]
         json: bool,
@@ -245,16 +254,27 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             dt,
             steps,
             solver_iterations,
+            drop_self_pairs,
+            sleeping_props,
             breakdown,
             json,
         } => {
-            let r = bench::physics(dt, steps, solver_iterations, breakdown)?;
+            let levers = bench::Levers {
+                drop_self_pairs,
+                sleeping_props,
+            };
+            let r = bench::physics(dt, steps, solver_iterations, levers, breakdown)?;
             emit(json, &r, || {
                 println!(
                     "physics: {:.0} steps/s ({:.1}x real time at dt = {dt} s, {steps} steps, {solver_iterations} solver iterations, 1 thread)",
                     r.steps_per_second,
                     r.steps_per_second * dt
                 );
+                if drop_self_pairs || sleeping_props {
+                    println!(
+                        "levers (not the testbed's settings): drop self-pairs {drop_self_pairs}, sleeping props {sleeping_props}"
+                    );
+                }
                 if let Some(b) = &r.breakdown {
                     print_physics_breakdown(b);
                 }
