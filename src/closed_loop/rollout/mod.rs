@@ -33,13 +33,12 @@
 mod batch;
 pub mod env;
 mod episode;
+mod phases;
 mod trial;
 
-pub use batch::{
-    BatchTrial, Fault, PhaseTimes, model_workers, phase_times, reset_phase_times, rollout_batch,
-    step_controllers,
-};
+pub use batch::{BatchTrial, Fault, model_workers, rollout_batch, step_controllers};
 pub use episode::{GRIPPER_CLOSE, GRIPPER_OPEN};
+pub use phases::{PhaseTimes, phase_times, reset_phase_times};
 pub use trial::{GripperInput, RolloutOptions, Trial};
 
 use crate::Error;
