@@ -81,8 +81,9 @@ pub struct PolicyOutput {
     pub hidden: Vec<Vec<f32>>,
 }
 
-/// A model in closed loop.
-#[derive(Debug)]
+/// A model in closed loop. A clone shares the model's weights and identity (it steps in
+/// one batch with the original, [`Policy::step_batch`]) and carries its state on.
+#[derive(Debug, Clone)]
 pub struct Policy {
     model: DplModel,
     /// Policies with the same identity hold the same weights ([`Policy::replicate`]).
@@ -135,21 +136,10 @@ impl Policy {
     /// [`Self::from_checkpoint`] of the same checkpoint gives it: zero state, α = 1. Replicas
     /// step together in one batch ([`Self::step_batch`]).
     pub fn replicate(&self) -> Self {
-        Self {
-            model: self.model.clone(),
-            model_id: self.model_id,
-            normalization: self.normalization.clone(),
-            variant: self.variant,
-            points: self.points,
-            image_size: self.image_size,
-            joint_dim: self.joint_dim,
-            other_dim: self.other_dim,
-            modality: self.modality.clone(),
-            alpha: 1.0,
-            state: self.model.zero_state(1, &self.device),
-            previous: None,
-            device: self.device.clone(),
-        }
+        let mut replica = self.clone();
+        replica.alpha = 1.0;
+        replica.reset();
+        replica
     }
 
     /// Input mixing `x = α·observed + (1 − α)·predicted` on the joint modalities (commands,
