@@ -20,11 +20,14 @@ import argparse
 import json
 import math
 import os
-import platform
+import sys
 import time
 
 import mujoco
 import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from machine import machine  # noqa: E402  (examples/machine.py)
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", ".."))
 URDF = os.path.join(ROOT, "assets", "panda", "panda.urdf")
@@ -131,24 +134,6 @@ def render(frames, shadows, msaa):
         renderer.render()
     wall = time.perf_counter() - start
     return {"shadows": shadows, "msaa": 4 if msaa else 1, "frames_per_second": frames / wall}
-
-
-def machine():
-    """The CPU model, its core count and SIMD features, as `dpl` records them."""
-    model, flags = platform.machine(), set()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                key, _, value = line.partition(":")
-                if key.strip() == "model name":
-                    model = value.strip()
-                elif key.strip() == "flags":
-                    flags = set(value.split())
-    except OSError:
-        pass
-    simd = [f for f in ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512bw", "avx512vl",
-                        "avx512_vnni", "avx512_bf16", "avx512_fp16") if f in flags]
-    return {"cpu": model, "threads": os.cpu_count(), "simd": simd}
 
 
 def main():

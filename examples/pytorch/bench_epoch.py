@@ -33,7 +33,7 @@ import argparse
 import json
 import os
 import pathlib
-import platform
+import sys
 import tempfile
 import time
 
@@ -41,23 +41,8 @@ import numpy as np
 import torch
 from torch import nn
 
-
-def machine():
-    """The CPU model, its core count and SIMD features, as `dpl` records them."""
-    model, flags = platform.machine(), set()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                key, _, value = line.partition(":")
-                if key.strip() == "model name":
-                    model = value.strip()
-                elif key.strip() == "flags":
-                    flags = set(value.split())
-    except OSError:
-        pass
-    simd = [f for f in ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512bw", "avx512vl",
-                        "avx512_vnni", "avx512_bf16", "avx512_fp16") if f in flags]
-    return {"cpu": model, "threads": os.cpu_count(), "simd": simd}
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from machine import machine  # noqa: E402  (examples/machine.py)
 
 
 def load(data, split, bounds):
@@ -204,6 +189,11 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
+    for f in ("joint_bounds.npy", "train/images.npy", "validation/joints.npy"):
+        if not (pathlib.Path(a.data) / f).is_file():
+            ap.error(f"{a.data} is not a `dpl demos` dataset: no {f}")
+    if min(a.epochs, a.batch, a.points, a.hidden) < 1:
+        ap.error("--epochs, --batch, --points and --hidden must be at least 1")
     torch.manual_seed(a.seed)
     gen = torch.Generator().manual_seed(a.seed)
     bounds = np.load(pathlib.Path(a.data) / "joint_bounds.npy")
