@@ -27,7 +27,8 @@ fn main() {
         "{frames} frames at {side}×{side}, {} threads",
         rayon::current_num_threads()
     );
-    for (name, kind, ci, co, side) in layers {
+    // Two passes over the layers, the first untimed: the heap and the caches warm up.
+    for (pass, (name, kind, ci, co, side)) in (0..2).flat_map(|p| layers.map(|l| (p, l))) {
         if only.as_deref().is_some_and(|o| !name.starts_with(o)) {
             continue;
         }
@@ -51,15 +52,20 @@ fn main() {
         let y2 = l.forward(frames, &x, &w, &b);
         let fwd = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
-        let g = l.backward(frames, &x, &w, &y, &y2);
+        // The first layer's input is the image: the model asks for no input gradient.
+        let input_grad = ci != 3;
+        let g = l.backward(frames, (&x, &w, &y, &y2), input_grad);
         let bwd = t.elapsed().as_secs_f64() * 1e3;
         let flop = 2.0
             * (l.out_height().min(l.height) * l.out_width().min(l.width) * 9 * ci * co) as f64
             * frames as f64;
+        if pass == 0 {
+            continue;
+        }
         println!(
             "{name:<14} fwd {fwd:7.1} ms ({:5.1} GFLOP/s)  bwd {bwd:7.1} ms ({:5.1} GFLOP/s) {}",
             flop / fwd / 1e6,
-            2.0 * flop / bwd / 1e6,
+            if input_grad { 2.0 } else { 1.0 } * flop / bwd / 1e6,
             g.bias[0]
         );
     }

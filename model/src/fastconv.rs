@@ -71,16 +71,24 @@ pub trait Conv3x3Ops: burn::backend::Backend {
 
 /// The backward half, on concrete backends only (autodiff calls it from its graph).
 pub trait Conv3x3Backward: burn::backend::Backend {
-    /// Gradients `(dx, dweight, dbias)` from the input, weight, activated output and the
-    /// output gradient.
+    /// Gradients `(dx, dweight, dbias)` from the operands (input, weight, activated output,
+    /// output gradient); `dx` only with `input_grad` (an untracked input, the image, needs
+    /// none).
     fn conv3x3_backward(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        output: FloatTensor<Self>,
-        grad: FloatTensor<Self>,
+        operands: (
+            FloatTensor<Self>,
+            FloatTensor<Self>,
+            FloatTensor<Self>,
+            FloatTensor<Self>,
+        ),
         transposed: bool,
         slope: f32,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
+        input_grad: bool,
+    ) -> (
+        Option<FloatTensor<Self>>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+    );
 }
 
 /// The layer described by the operands' shapes.
@@ -110,7 +118,7 @@ fn layer(x: &[usize], weight: &[usize], transposed: bool, slope: f32) -> (usize,
 }
 
 /// The tensor's values as a contiguous f32 buffer.
-fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
+pub(crate) fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
     match t.as_slice::<f32>() {
         Some(s) if t.is_contiguous() => std::borrow::Cow::Borrowed(s),
         _ => std::borrow::Cow::Owned(
@@ -122,11 +130,13 @@ fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
     }
 }
 
-fn tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
+/// A flex tensor of `shape` owning `values`.
+pub(crate) fn tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(values, shape))
 }
 
-fn dims(t: &FlexTensor) -> Vec<usize> {
+/// The tensor's shape.
+pub(crate) fn dims(t: &FlexTensor) -> Vec<usize> {
     use burn::backend::TensorMetadata;
     t.shape().to_vec()
 }
@@ -155,24 +165,25 @@ impl Conv3x3Ops for Flex {
 
 impl Conv3x3Backward for Flex {
     fn conv3x3_backward(
-        x: FlexTensor,
-        weight: FlexTensor,
-        output: FlexTensor,
-        grad: FlexTensor,
+        (x, weight, output, grad): (FlexTensor, FlexTensor, FlexTensor, FlexTensor),
         transposed: bool,
         slope: f32,
-    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        input_grad: bool,
+    ) -> (Option<FlexTensor>, FlexTensor, FlexTensor) {
         let (x_dims, w_dims) = (dims(&x), dims(&weight));
         let (frames, layer) = layer(&x_dims, &w_dims, transposed, slope);
         let g = layer.backward(
             frames,
-            &values(&x),
-            &values(&weight),
-            &values(&output),
-            &values(&grad),
+            (
+                &values(&x),
+                &values(&weight),
+                &values(&output),
+                &values(&grad),
+            ),
+            input_grad,
         );
         (
-            tensor(g.input, x_dims),
+            input_grad.then(|| tensor(g.input, x_dims)),
             tensor(g.weight, w_dims),
             tensor(g.bias, vec![layer.channels_out]),
         )
@@ -190,8 +201,10 @@ impl<B: Conv3x3Backward> Backward<B, 3> for Conv3x3Step {
         let [node_x, node_w, node_b] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
         let (x, weight, output, transposed, slope) = ops.state;
-        let (dx, dw, db) = B::conv3x3_backward(x, weight, output, grad, transposed, slope);
-        if let Some(node) = node_x {
+        let input_grad = node_x.is_some();
+        let (dx, dw, db) =
+            B::conv3x3_backward((x, weight, output, grad), transposed, slope, input_grad);
+        if let (Some(node), Some(dx)) = (node_x, dx) {
             grads.register::<B>(node.id, dx);
         }
         if let Some(node) = node_w {

@@ -20,9 +20,14 @@
 //! chunks in order, so results are bit-identical for any number of threads.
 //!
 //! Layout: NCHW, contiguous. The matrix products use the `gemm` crate (the one burn-flex
-//! uses), single-threaded inside each frame task.
+//! uses), single-threaded inside each frame task. The weight gradients skip im2col on CPUs
+//! with AVX2 and FMA (`direct`: each tap one sweep of products of shifted rows), and
+//! a layer whose input needs no gradient (the image) skips its input gradient.
 
 use rayon::prelude::*;
+
+#[cfg(target_arch = "x86_64")]
+mod direct;
 
 /// Frames whose weight gradients are accumulated together before the ordered sum over
 /// chunks (fixed, so the summation order never depends on the thread count).
@@ -57,7 +62,7 @@ pub struct Conv3x3 {
 /// Gradients of one layer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Conv3x3Grads {
-    /// Input gradient, the input's shape.
+    /// Input gradient, the input's shape (empty where it was not asked for).
     pub input: Vec<f32>,
     /// Weight gradient, the weight's shape.
     pub weight: Vec<f32>,
@@ -162,17 +167,18 @@ impl Conv3x3 {
     }
 
     /// Backward over `frames` frames, from the input `x`, the activated output `y` (what
-    /// [`Self::forward`] returned) and the output gradient `dy`.
+    /// [`Self::forward`] returned) and the output gradient `dy`. The input gradient is
+    /// computed only with `input_grad` (a first layer's input, the image, needs none: it
+    /// would be a third of that layer's backward); without it `input` is empty and the
+    /// weight and bias gradients are the same bits.
     ///
     /// # Panics
     /// If a buffer's length does not match the layer and `frames`.
     pub fn backward(
         &self,
         frames: usize,
-        x: &[f32],
-        w: &[f32],
-        y: &[f32],
-        dy: &[f32],
+        (x, w, y, dy): (&[f32], &[f32], &[f32], &[f32]),
+        input_grad: bool,
     ) -> Conv3x3Grads {
         self.check(frames, x, w, &vec![0.0; self.channels_out]);
         assert_eq!(y.len(), frames * self.out_len(), "output size");
@@ -188,13 +194,18 @@ impl Conv3x3 {
             ConvKind::Conv => Vec::new(),
             ConvKind::Transposed => w.to_vec(),
         };
-        let mut dx = vec![0.0f32; frames * in_len];
-        let partials: Vec<(Vec<f32>, Vec<f32>)> = dx
-            .par_chunks_mut(CHUNK_FRAMES * in_len)
+        let mut dx = vec![0.0f32; if input_grad { frames * in_len } else { 0 }];
+        let dx_chunks: Vec<Option<&mut [f32]>> = if input_grad {
+            dx.chunks_mut(CHUNK_FRAMES * in_len).map(Some).collect()
+        } else {
+            (0..frames.div_ceil(CHUNK_FRAMES)).map(|_| None).collect()
+        };
+        let partials: Vec<(Vec<f32>, Vec<f32>)> = dx_chunks
+            .into_par_iter()
             .zip(x.par_chunks(CHUNK_FRAMES * in_len))
             .zip(y.par_chunks(CHUNK_FRAMES * out_len))
             .zip(dy.par_chunks(CHUNK_FRAMES * out_len))
-            .map(|(((dx, x), y), dy)| {
+            .map(|(((mut dx, x), y), dy)| {
                 let mut dw = vec![0.0f32; self.weight_len()];
                 let mut db = vec![0.0f32; co];
                 let mut dz = vec![0.0f32; out_len];
@@ -202,7 +213,6 @@ impl Conv3x3 {
                 let wm = Mat::rows(&w_gather, ci, 9 * co);
                 for f in 0..x.len() / in_len {
                     let x = &x[f * in_len..(f + 1) * in_len];
-                    let dx = &mut dx[f * in_len..(f + 1) * in_len];
                     let y = &y[f * out_len..(f + 1) * out_len];
                     let dy = &dy[f * out_len..(f + 1) * out_len];
                     match self.slope {
@@ -217,23 +227,18 @@ impl Conv3x3 {
                         db[o] += row.iter().sum::<f32>();
                     }
                     match self.kind {
+                        // dW[co, 9ci] += dZ[co, P] · im2col(x)ᵀ
                         ConvKind::Conv => {
-                            // dW[co, 9ci] += dZ[co, P] · im2col(x)ᵀ
                             correlate_weight_grad(x, ci, h, wd, &dz, &mut dw, &mut scratch.cols);
-                            if gather {
-                                pad2(&dz, co, oh, ow, &mut scratch.padded);
-                                let (ph, pw) = (oh + 4, ow + 4);
-                                correlate(&scratch.padded, co, ph, pw, wm, dx, &mut scratch.cols);
-                            } else {
-                                let wt = Mat::rows(w, co, 9 * ci).t();
-                                scatter(&dz, oh, ow, wt, ci, dx, &mut scratch.cols);
-                            }
                         }
+                        // dW[ci, 9co] += X[ci, P] · im2col(dZ)ᵀ
                         ConvKind::Transposed => {
-                            // dW[ci, 9co] += X[ci, P] · im2col(dZ)ᵀ
                             correlate_weight_grad(&dz, co, oh, ow, x, &mut dw, &mut scratch.cols);
-                            correlate(&dz, co, oh, ow, wm, dx, &mut scratch.cols);
                         }
+                    }
+                    if let Some(dx) = dx.as_deref_mut() {
+                        let dx = &mut dx[f * in_len..(f + 1) * in_len];
+                        self.input_grad_frame(&dz, (w, wm), gather, dx, &mut scratch);
                     }
                 }
                 (dw, db)
@@ -253,6 +258,35 @@ impl Conv3x3 {
             input: dx,
             weight,
             bias,
+        }
+    }
+}
+
+impl Conv3x3 {
+    /// One frame's input gradient from its `dz`: a convolution's is `dz` padded by 2
+    /// correlated with W flipped and transposed (`w_gather`; or the adjoint form, without
+    /// `gather`), a transposed convolution's is `dz` correlated with W as stored.
+    fn input_grad_frame(
+        &self,
+        dz: &[f32],
+        (w, w_gather): (&[f32], Mat<'_>),
+        gather: bool,
+        dx: &mut [f32],
+        scratch: &mut Scratch,
+    ) {
+        let (ci, co) = (self.channels_in, self.channels_out);
+        let (oh, ow) = (self.out_height(), self.out_width());
+        match self.kind {
+            ConvKind::Conv if gather => {
+                pad2(dz, co, oh, ow, &mut scratch.padded);
+                let (ph, pw) = (oh + 4, ow + 4);
+                correlate(&scratch.padded, co, ph, pw, w_gather, dx, &mut scratch.cols);
+            }
+            ConvKind::Conv => {
+                let wt = Mat::rows(w, co, 9 * ci).t();
+                scatter(dz, oh, ow, wt, ci, dx, &mut scratch.cols);
+            }
+            ConvKind::Transposed => correlate(dz, co, oh, ow, w_gather, dx, &mut scratch.cols),
         }
     }
 }
@@ -320,8 +354,32 @@ fn for_each_im2col_tile(
 }
 
 /// Valid 3×3 correlation, accumulated into `out` `[co, (h − 2)(w − 2)]`:
-/// `out += W[co, 9c] · im2col(x)`, row tile by row tile.
+/// `out += W[co, 9c] · im2col(x)` for row-major weights; on AVX2 + FMA the direct kernel
+/// ([`direct`]), elsewhere im2col + `gemm`.
 fn correlate(
+    x: &[f32],
+    channels: usize,
+    h: usize,
+    w: usize,
+    weights: Mat<'_>,
+    out: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    assert!(
+        weights.col_stride == 1 && weights.row_stride == weights.cols,
+        "row-major weights"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if direct::available() {
+        let co = weights.rows;
+        direct::correlate((x, channels, h, w), (weights.data, co), out, cols);
+        return;
+    }
+    correlate_im2col(x, channels, h, w, weights, out, cols);
+}
+
+/// [`correlate`] as im2col + `gemm`, row tile by row tile (CPUs without AVX2 and FMA).
+fn correlate_im2col(
     x: &[f32],
     channels: usize,
     h: usize,
@@ -338,8 +396,28 @@ fn correlate(
 }
 
 /// The weight gradient of [`correlate`]: `dw[co, 9c] += g[co, P] · im2col(x)ᵀ`, where `g`
-/// is the gradient at the `(h − 2)(w − 2)` output positions.
+/// is the gradient at the `(h − 2)(w − 2)` output positions. On AVX2 + FMA the direct
+/// kernel ([`direct`]), elsewhere im2col + `gemm`.
 fn correlate_weight_grad(
+    x: &[f32],
+    channels: usize,
+    h: usize,
+    w: usize,
+    g: &[f32],
+    dw: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if direct::available() {
+        let co = g.len() / ((h - 2) * (w - 2));
+        direct::weight_grad((g, co), (x, channels, h, w), dw, cols);
+        return;
+    }
+    weight_grad_im2col(x, channels, h, w, g, dw, cols);
+}
+
+/// [`correlate_weight_grad`] as im2col + `gemm` (CPUs without AVX2 and FMA).
+fn weight_grad_im2col(
     x: &[f32],
     channels: usize,
     h: usize,
@@ -704,7 +782,7 @@ mod tests {
                     .sum()
             };
             let y = layer.forward(frames, &x, &w, &b);
-            let g = layer.backward(frames, &x, &w, &y, &r);
+            let g = layer.backward(frames, (&x, &w, &y, &r), true);
             let eps = 1e-2f32;
             let numeric = |which: usize, i: usize| {
                 let (mut xp, mut wp, mut bp) = (x.clone(), w.clone(), b.clone());
@@ -768,9 +846,125 @@ mod tests {
                 .zip(&y)
                 .map(|(g, y)| if *y > 0.0 { *g } else { 0.3 * g })
                 .collect();
-            let g = layer.backward(frames, &x, &w, &y, &dy);
-            let e = linear.backward(frames, &x, &w, &z, &masked);
+            let g = layer.backward(frames, (&x, &w, &y, &dy), true);
+            let e = linear.backward(frames, (&x, &w, &z, &masked), true);
             assert_eq!(g, e, "{layer:?}");
+        }
+    }
+
+    /// Shapes for the direct kernels: rows that end inside and at a vector of eight, one,
+    /// two and three vectors of 24 per row, channel blocks of four and a remainder, and a
+    /// 3×3 frame (no vector at all).
+    const DIRECT_SHAPES: [(usize, usize, usize, usize); 5] = [
+        (8, 3, 12, 20),
+        (5, 4, 9, 21),
+        (3, 2, 3, 3),
+        (16, 7, 11, 10),
+        (4, 16, 8, 66),
+    ];
+
+    /// The direct AVX2 correlation against the im2col + `gemm` form and the definition.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn direct_correlation_matches_im2col_and_the_definition() {
+        if !super::direct::available() {
+            return;
+        }
+        for (co, c, h, w) in DIRECT_SHAPES {
+            let (oh, ow) = (h - 2, w - 2);
+            let x = values(c * h * w, 23);
+            let wt = values(co * 9 * c, 24);
+            let start = values(co * oh * ow, 25);
+            let mut direct = start.clone();
+            super::direct::correlate((&x, c, h, w), (&wt, co), &mut direct, &mut Vec::new());
+            let mut gemm = start.clone();
+            let weights = Mat::rows(&wt, co, 9 * c);
+            correlate_im2col(&x, c, h, w, weights, &mut gemm, &mut Vec::new());
+            for o in 0..co {
+                for p in 0..oh * ow {
+                    let (i, j) = (p / ow, p % ow);
+                    let mut e = start[o * oh * ow + p] as f64;
+                    for ch in 0..c {
+                        for k in 0..9 {
+                            let xv = x[(ch * h + i + k / 3) * w + j + k % 3] as f64;
+                            e += wt[(o * c + ch) * 9 + k] as f64 * xv;
+                        }
+                    }
+                    let idx = o * oh * ow + p;
+                    let tol = 1e-4 * (1.0 + e.abs());
+                    assert!(
+                        (direct[idx] as f64 - e).abs() < tol,
+                        "{co} {c} {h}×{w} [{idx}]"
+                    );
+                    assert!(
+                        (gemm[idx] as f64 - e).abs() < tol,
+                        "{co} {c} {h}×{w} [{idx}]"
+                    );
+                }
+            }
+        }
+    }
+
+    /// The direct AVX2 weight gradient against the im2col + `gemm` form and the
+    /// definition.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn direct_weight_gradient_matches_im2col_and_the_definition() {
+        if !super::direct::available() {
+            return;
+        }
+        for (na, nb, h, w) in DIRECT_SHAPES {
+            let (oh, ow) = (h - 2, w - 2);
+            let g = values(na * oh * ow, 20);
+            let x = values(nb * h * w, 21);
+            let start = values(na * nb * 9, 22);
+            let mut direct = start.clone();
+            super::direct::weight_grad((&g, na), (&x, nb, h, w), &mut direct, &mut Vec::new());
+            let mut gemm = start.clone();
+            weight_grad_im2col(&x, nb, h, w, &g, &mut gemm, &mut Vec::new());
+            for a in 0..na {
+                for b in 0..nb {
+                    for k in 0..9 {
+                        let (ki, kj) = (k / 3, k % 3);
+                        let mut e = start[(a * nb + b) * 9 + k] as f64;
+                        for i in 0..oh {
+                            for j in 0..ow {
+                                let gv = g[(a * oh + i) * ow + j] as f64;
+                                e += gv * x[(b * h + i + ki) * w + j + kj] as f64;
+                            }
+                        }
+                        let idx = (a * nb + b) * 9 + k;
+                        let tol = 1e-4 * (1.0 + e.abs());
+                        assert!(
+                            (direct[idx] as f64 - e).abs() < tol,
+                            "{na} {nb} {h}×{w} [{idx}]"
+                        );
+                        assert!(
+                            (gemm[idx] as f64 - e).abs() < tol,
+                            "{na} {nb} {h}×{w} [{idx}]"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// Without the input gradient the weight and bias gradients are the same bits.
+    #[test]
+    fn skipping_the_input_gradient_leaves_the_parameter_gradients() {
+        for layer in layers() {
+            let frames = 6;
+            let x = values(frames * layer.in_len(), 16);
+            let w = values(layer.weight_len(), 17);
+            let b = values(layer.channels_out, 18);
+            let dy = values(frames * layer.out_len(), 19);
+            let y = layer.forward(frames, &x, &w, &b);
+            let all = layer.backward(frames, (&x, &w, &y, &dy), true);
+            let params = layer.backward(frames, (&x, &w, &y, &dy), false);
+            assert!(params.input.is_empty(), "{layer:?}");
+            assert_eq!(all.input.len(), x.len(), "{layer:?}");
+            assert_eq!(params.weight, all.weight, "{layer:?}");
+            assert_eq!(params.bias, all.bias, "{layer:?}");
         }
     }
 
@@ -796,7 +990,7 @@ mod tests {
                 .map(|pool| {
                     pool.install(|| {
                         let y = layer.forward(frames, &x, &w, &b);
-                        let g = layer.backward(frames, &x, &w, &y, &dy);
+                        let g = layer.backward(frames, (&x, &w, &y, &dy), true);
                         (y, g)
                     })
                 })
