@@ -2,8 +2,7 @@
 //! convolutions with a fused LeakyReLU: forward and backward on whole `f32` buffers.
 //!
 //! Every layer of the image path (two encoder routes 3→16→32→K, decoder K→32→16→3) is such
-//! a layer. Each of the three products is a valid 3×3 correlation, im2col and one matrix
-//! product (`gemm`) per row tile of a frame:
+//! a layer. Each of the three products is a valid 3×3 correlation:
 //!
 //! | layer | forward | dX | dW |
 //! |---|---|---|---|
@@ -11,18 +10,20 @@
 //! | transposed `[ci, co, 3, 3]` | `W̃ · im2col(pad₂ X)` | `W · im2col(dZ)` | `X · im2col(dZ)ᵀ` |
 //!
 //! (W̃: W flipped and with its two channel axes swapped; pad₂: a border of two zeros).
-//! Where the padded input has more channels than the output (conv dX with co > ci,
-//! transposed forward with ci > co), the adjoint form `col2im(Wᵀ · ·)` is used instead,
-//! so the im2col matrix is always the smaller one. im2col runs on row tiles small enough
-//! to stay in L2. `dZ = dY ⊙ LeakyReLU′` is computed from the activated output (the slope is positive,
-//! so the output's sign is the pre-activation's). Frames run in parallel on rayon; the
-//! weight and bias gradients are summed over fixed chunks of frames and then over the
-//! chunks in order, so results are bit-identical for any number of threads.
+//! On CPUs with AVX2 and FMA all of them run the direct kernels of `direct` (shifted rows
+//! of the frame itself, no im2col matrix; the forward's bias and LeakyReLU fused into
+//! their last pass). Elsewhere each is im2col and one matrix product (`gemm`, the crate
+//! burn-flex uses, single-threaded inside each frame task) per row tile small enough to
+//! stay in L2; where the padded input has more channels than the output (conv dX with
+//! co > ci, transposed forward with ci > co) the adjoint form `col2im(Wᵀ · ·)` is used
+//! there instead, so the im2col matrix is always the smaller one. A layer whose input
+//! needs no gradient (the image) skips its input gradient. `dZ = dY ⊙ LeakyReLU′` is
+//! computed from the activated output (the slope is positive, so the output's sign is the
+//! pre-activation's). Frames run in parallel on rayon; the weight and bias gradients are
+//! summed over fixed chunks of frames and then over the chunks in order, so results are
+//! bit-identical for any number of threads.
 //!
-//! Layout: NCHW, contiguous. The matrix products use the `gemm` crate (the one burn-flex
-//! uses), single-threaded inside each frame task. The weight gradients skip im2col on CPUs
-//! with AVX2 and FMA (`direct`: each tap one sweep of products of shifted rows), and
-//! a layer whose input needs no gradient (the image) skips its input gradient.
+//! Layout: NCHW, contiguous.
 
 use rayon::prelude::*;
 
@@ -125,12 +126,22 @@ impl Conv3x3 {
     /// # Panics
     /// If a buffer's length does not match the layer and `frames`.
     pub fn forward(&self, frames: usize, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
+        self.forward_on(frames, (x, w, b), Path::best())
+    }
+
+    /// [`Self::forward`] on `path`.
+    fn forward_on(
+        &self,
+        frames: usize,
+        (x, w, b): (&[f32], &[f32], &[f32]),
+        path: Path,
+    ) -> Vec<f32> {
         self.check(frames, x, w, b);
         let (ci, co, h, wd) = (self.channels_in, self.channels_out, self.height, self.width);
         let (oh, ow) = (self.out_height(), self.out_width());
         // A convolution correlates x with W; a transposed one correlates x padded by 2
         // with W flipped and transposed.
-        let gather = self.kind == ConvKind::Conv || ci <= co;
+        let gather = self.kind == ConvKind::Conv || ci <= co || path == Path::Direct;
         let w_gather = match self.kind {
             ConvKind::Conv => w.to_vec(),
             ConvKind::Transposed if gather => flip_transpose(w, ci, co),
@@ -140,26 +151,24 @@ impl Conv3x3 {
         y.par_chunks_mut(self.out_len())
             .zip(x.par_chunks(self.in_len()))
             .for_each_init(Scratch::default, |scratch, (y, x)| {
-                for (o, plane) in y.chunks_mut(oh * ow).enumerate() {
-                    plane.fill(b[o]);
-                }
                 let wm = Mat::rows(&w_gather, co, 9 * ci);
+                let epilogue = Epilogue::BiasLeaky(b, self.slope);
                 match self.kind {
-                    ConvKind::Conv => correlate(x, ci, h, wd, wm, y, &mut scratch.cols),
+                    ConvKind::Conv => {
+                        correlate((x, ci, h, wd), wm, y, &mut scratch.cols, (epilogue, path));
+                    }
                     ConvKind::Transposed if gather => {
                         pad2(x, ci, h, wd, &mut scratch.padded);
-                        correlate(&scratch.padded, ci, h + 4, wd + 4, wm, y, &mut scratch.cols);
+                        let padded = (&scratch.padded[..], ci, h + 4, wd + 4);
+                        correlate(padded, wm, y, &mut scratch.cols, (epilogue, path));
                     }
                     ConvKind::Transposed => {
+                        for (o, plane) in y.chunks_mut(oh * ow).enumerate() {
+                            plane.fill(b[o]);
+                        }
                         let wt = Mat::rows(w, ci, 9 * co).t();
                         scatter(x, h, wd, wt, co, y, &mut scratch.cols);
-                    }
-                }
-                if let Some(slope) = self.slope {
-                    for v in y.iter_mut() {
-                        if *v < 0.0 {
-                            *v *= slope;
-                        }
+                        leaky(y, self.slope);
                     }
                 }
             });
@@ -177,8 +186,19 @@ impl Conv3x3 {
     pub fn backward(
         &self,
         frames: usize,
+        operands: (&[f32], &[f32], &[f32], &[f32]),
+        input_grad: bool,
+    ) -> Conv3x3Grads {
+        self.backward_on(frames, operands, input_grad, Path::best())
+    }
+
+    /// [`Self::backward`] on `path`.
+    fn backward_on(
+        &self,
+        frames: usize,
         (x, w, y, dy): (&[f32], &[f32], &[f32], &[f32]),
         input_grad: bool,
+        path: Path,
     ) -> Conv3x3Grads {
         self.check(frames, x, w, &vec![0.0; self.channels_out]);
         assert_eq!(y.len(), frames * self.out_len(), "output size");
@@ -188,9 +208,8 @@ impl Conv3x3 {
         let (in_len, out_len) = (self.in_len(), self.out_len());
         // dX: a convolution's is dZ padded by 2 correlated with W flipped and transposed,
         // a transposed convolution's is dZ correlated with W as stored.
-        let gather = self.kind == ConvKind::Transposed || co <= ci;
         let w_gather = match self.kind {
-            ConvKind::Conv if gather => flip_transpose(w, co, ci),
+            ConvKind::Conv if self.gather_input_grad(path) => flip_transpose(w, co, ci),
             ConvKind::Conv => Vec::new(),
             ConvKind::Transposed => w.to_vec(),
         };
@@ -229,16 +248,18 @@ impl Conv3x3 {
                     match self.kind {
                         // dW[co, 9ci] += dZ[co, P] · im2col(x)ᵀ
                         ConvKind::Conv => {
-                            correlate_weight_grad(x, ci, h, wd, &dz, &mut dw, &mut scratch.cols);
+                            let x = (x, ci, h, wd);
+                            correlate_weight_grad(x, &dz, &mut dw, &mut scratch.cols, path);
                         }
                         // dW[ci, 9co] += X[ci, P] · im2col(dZ)ᵀ
                         ConvKind::Transposed => {
-                            correlate_weight_grad(&dz, co, oh, ow, x, &mut dw, &mut scratch.cols);
+                            let dz = (&dz[..], co, oh, ow);
+                            correlate_weight_grad(dz, x, &mut dw, &mut scratch.cols, path);
                         }
                     }
                     if let Some(dx) = dx.as_deref_mut() {
                         let dx = &mut dx[f * in_len..(f + 1) * in_len];
-                        self.input_grad_frame(&dz, (w, wm), gather, dx, &mut scratch);
+                        self.input_grad_frame(&dz, (w, wm), dx, &mut scratch, path);
                     }
                 }
                 (dw, db)
@@ -263,30 +284,49 @@ impl Conv3x3 {
 }
 
 impl Conv3x3 {
+    /// Whether the input gradient takes the gather form (always on the direct path; with
+    /// im2col where the padded `dz` has no more channels than `dx`).
+    fn gather_input_grad(&self, path: Path) -> bool {
+        self.kind == ConvKind::Transposed
+            || self.channels_out <= self.channels_in
+            || path == Path::Direct
+    }
+
     /// One frame's input gradient from its `dz`: a convolution's is `dz` padded by 2
-    /// correlated with W flipped and transposed (`w_gather`; or the adjoint form, without
-    /// `gather`), a transposed convolution's is `dz` correlated with W as stored.
+    /// correlated with W flipped and transposed (`w_gather`; or the adjoint form, see
+    /// [`Self::gather_input_grad`]), a transposed convolution's is `dz` correlated with W
+    /// as stored.
     fn input_grad_frame(
         &self,
         dz: &[f32],
         (w, w_gather): (&[f32], Mat<'_>),
-        gather: bool,
         dx: &mut [f32],
         scratch: &mut Scratch,
+        path: Path,
     ) {
         let (ci, co) = (self.channels_in, self.channels_out);
         let (oh, ow) = (self.out_height(), self.out_width());
         match self.kind {
-            ConvKind::Conv if gather => {
+            ConvKind::Conv if self.gather_input_grad(path) => {
                 pad2(dz, co, oh, ow, &mut scratch.padded);
-                let (ph, pw) = (oh + 4, ow + 4);
-                correlate(&scratch.padded, co, ph, pw, w_gather, dx, &mut scratch.cols);
+                let padded = (&scratch.padded[..], co, oh + 4, ow + 4);
+                let finish = (Epilogue::Accumulate, path);
+                correlate(padded, w_gather, dx, &mut scratch.cols, finish);
             }
             ConvKind::Conv => {
                 let wt = Mat::rows(w, co, 9 * ci).t();
                 scatter(dz, oh, ow, wt, ci, dx, &mut scratch.cols);
             }
-            ConvKind::Transposed => correlate(dz, co, oh, ow, w_gather, dx, &mut scratch.cols),
+            ConvKind::Transposed => {
+                let dz = (dz, co, oh, ow);
+                correlate(
+                    dz,
+                    w_gather,
+                    dx,
+                    &mut scratch.cols,
+                    (Epilogue::Accumulate, path),
+                );
+            }
         }
     }
 }
@@ -353,29 +393,80 @@ fn for_each_im2col_tile(
     }
 }
 
-/// Valid 3×3 correlation, accumulated into `out` `[co, (h − 2)(w − 2)]`:
-/// `out += W[co, 9c] · im2col(x)` for row-major weights; on AVX2 + FMA the direct kernel
-/// ([`direct`]), elsewhere im2col + `gemm`.
+/// Which implementation a layer's products take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Path {
+    /// The direct kernels of [`direct`] (AVX2 + FMA). They read the frame itself, so every
+    /// correlation takes the gather form (over the input padded by 2); the adjoint form
+    /// only saves im2col work.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Direct,
+    /// im2col + `gemm`.
+    Im2col,
+}
+
+impl Path {
+    /// The direct kernels where the CPU runs them, im2col elsewhere.
+    fn best() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if direct::available() {
+            return Path::Direct;
+        }
+        Path::Im2col
+    }
+}
+
+/// What a correlation does with its sums `S` in `out` `[co, P]`.
+#[derive(Debug, Clone, Copy)]
+enum Epilogue<'a> {
+    /// `out += S`.
+    Accumulate,
+    /// `out = LeakyReLU(bias[o] + S)` (the slope, if any): a layer's forward.
+    BiasLeaky(&'a [f32], Option<f32>),
+}
+
+/// LeakyReLU in place (`None`: identity).
+fn leaky(values: &mut [f32], slope: Option<f32>) {
+    if let Some(slope) = slope {
+        for v in values.iter_mut() {
+            if *v < 0.0 {
+                *v *= slope;
+            }
+        }
+    }
+}
+
+/// Valid 3×3 correlation of `x` `[c, h, w]` into `out` `[co, (h − 2)(w − 2)]`: the sums
+/// `W[co, 9c] · im2col(x)` for row-major weights, finished as `epilogue` says; on AVX2 +
+/// FMA the direct kernel ([`direct`], the epilogue fused into its last pass), elsewhere
+/// im2col + `gemm`.
 fn correlate(
-    x: &[f32],
-    channels: usize,
-    h: usize,
-    w: usize,
+    (x, channels, h, w): (&[f32], usize, usize, usize),
     weights: Mat<'_>,
     out: &mut [f32],
     cols: &mut Vec<f32>,
+    (epilogue, path): (Epilogue<'_>, Path),
 ) {
     assert!(
         weights.col_stride == 1 && weights.row_stride == weights.cols,
         "row-major weights"
     );
     #[cfg(target_arch = "x86_64")]
-    if direct::available() {
+    if path == Path::Direct {
         let co = weights.rows;
-        direct::correlate((x, channels, h, w), (weights.data, co), out, cols);
+        direct::correlate((x, channels, h, w), (weights.data, co), out, cols, epilogue);
         return;
     }
+    let plane = (h - 2) * (w - 2);
+    if let Epilogue::BiasLeaky(bias, _) = epilogue {
+        for (o, p) in out.chunks_mut(plane).enumerate() {
+            p.fill(bias[o]);
+        }
+    }
     correlate_im2col(x, channels, h, w, weights, out, cols);
+    if let Epilogue::BiasLeaky(_, slope) = epilogue {
+        leaky(out, slope);
+    }
 }
 
 /// [`correlate`] as im2col + `gemm`, row tile by row tile (CPUs without AVX2 and FMA).
@@ -399,16 +490,14 @@ fn correlate_im2col(
 /// is the gradient at the `(h − 2)(w − 2)` output positions. On AVX2 + FMA the direct
 /// kernel ([`direct`]), elsewhere im2col + `gemm`.
 fn correlate_weight_grad(
-    x: &[f32],
-    channels: usize,
-    h: usize,
-    w: usize,
+    (x, channels, h, w): (&[f32], usize, usize, usize),
     g: &[f32],
     dw: &mut [f32],
     cols: &mut Vec<f32>,
+    path: Path,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if direct::available() {
+    if path == Path::Direct {
         let co = g.len() / ((h - 2) * (w - 2));
         direct::weight_grad((g, co), (x, channels, h, w), dw, cols);
         return;
@@ -718,6 +807,16 @@ mod tests {
             .collect()
     }
 
+    /// Each layer on both paths: the direct kernels where the CPU runs them (else im2col
+    /// twice) and im2col + `gemm`, the other CPUs' path.
+    fn with_paths(layers: impl IntoIterator<Item = Conv3x3>) -> Vec<(Conv3x3, Path)> {
+        let paths = [Path::best(), Path::Im2col];
+        layers
+            .into_iter()
+            .flat_map(|l| paths.map(|p| (l, p)))
+            .collect()
+    }
+
     fn layers() -> Vec<Conv3x3> {
         let mut out = Vec::new();
         for kind in [ConvKind::Conv, ConvKind::Transposed] {
@@ -751,12 +850,12 @@ mod tests {
                 .iter()
                 .all(|l| tile_rows(40, l.height, l.width) < l.height - 2)
         );
-        for layer in layers().into_iter().chain(tiled) {
+        for (layer, path) in with_paths(layers().into_iter().chain(tiled)) {
             let frames = 6;
             let x = values(frames * layer.in_len(), 1);
             let w = values(layer.weight_len(), 2);
             let b = values(layer.channels_out, 3);
-            let fast = layer.forward(frames, &x, &w, &b);
+            let fast = layer.forward_on(frames, (&x, &w, &b), path);
             let slow = direct(&layer, frames, &x, &w, &b);
             for (a, e) in fast.iter().zip(&slow) {
                 assert!((a - e).abs() < 1e-4, "{layer:?}: {a} vs {e}");
@@ -768,7 +867,7 @@ mod tests {
     /// (the LeakyReLU's kink would spoil differences; it is checked separately below).
     #[test]
     fn backward_matches_finite_differences() {
-        for layer in layers().into_iter().filter(|l| l.slope.is_none()) {
+        for (layer, path) in with_paths(layers().into_iter().filter(|l| l.slope.is_none())) {
             let frames = 5; // crosses a chunk boundary
             let x = values(frames * layer.in_len(), 4);
             let w = values(layer.weight_len(), 5);
@@ -781,8 +880,8 @@ mod tests {
                     .map(|(y, r)| (*y as f64) * (*r as f64))
                     .sum()
             };
-            let y = layer.forward(frames, &x, &w, &b);
-            let g = layer.backward(frames, (&x, &w, &y, &r), true);
+            let y = layer.forward_on(frames, (&x, &w, &b), path);
+            let g = layer.backward_on(frames, (&x, &w, &y, &r), true, path);
             let eps = 1e-2f32;
             let numeric = |which: usize, i: usize| {
                 let (mut xp, mut wp, mut bp) = (x.clone(), w.clone(), b.clone());
@@ -825,7 +924,7 @@ mod tests {
     /// With the activation, the gradients are the linear layer's for dY ⊙ LeakyReLU′(Y).
     #[test]
     fn activation_gradient_is_the_masked_linear_gradient() {
-        for layer in layers().into_iter().filter(|l| l.slope.is_some()) {
+        for (layer, path) in with_paths(layers().into_iter().filter(|l| l.slope.is_some())) {
             let linear = Conv3x3 {
                 slope: None,
                 ..layer
@@ -835,8 +934,8 @@ mod tests {
             let w = values(layer.weight_len(), 13);
             let b = values(layer.channels_out, 14);
             let dy = values(frames * layer.out_len(), 15);
-            let y = layer.forward(frames, &x, &w, &b);
-            let z = linear.forward(frames, &x, &w, &b);
+            let y = layer.forward_on(frames, (&x, &w, &b), path);
+            let z = linear.forward_on(frames, (&x, &w, &b), path);
             for (a, z) in y.iter().zip(&z) {
                 let expect = if *z < 0.0 { 0.3 * z } else { *z };
                 assert!((a - expect).abs() < 1e-6);
@@ -846,8 +945,8 @@ mod tests {
                 .zip(&y)
                 .map(|(g, y)| if *y > 0.0 { *g } else { 0.3 * g })
                 .collect();
-            let g = layer.backward(frames, (&x, &w, &y, &dy), true);
-            let e = linear.backward(frames, (&x, &w, &z, &masked), true);
+            let g = layer.backward_on(frames, (&x, &w, &y, &dy), true, path);
+            let e = linear.backward_on(frames, (&x, &w, &z, &masked), true, path);
             assert_eq!(g, e, "{layer:?}");
         }
     }
@@ -876,7 +975,9 @@ mod tests {
             let wt = values(co * 9 * c, 24);
             let start = values(co * oh * ow, 25);
             let mut direct = start.clone();
-            super::direct::correlate((&x, c, h, w), (&wt, co), &mut direct, &mut Vec::new());
+            let (input, weights) = ((&x[..], c, h, w), (&wt[..], co));
+            let accumulate = Epilogue::Accumulate;
+            super::direct::correlate(input, weights, &mut direct, &mut Vec::new(), accumulate);
             let mut gemm = start.clone();
             let weights = Mat::rows(&wt, co, 9 * c);
             correlate_im2col(&x, c, h, w, weights, &mut gemm, &mut Vec::new());
@@ -952,15 +1053,15 @@ mod tests {
     /// Without the input gradient the weight and bias gradients are the same bits.
     #[test]
     fn skipping_the_input_gradient_leaves_the_parameter_gradients() {
-        for layer in layers() {
+        for (layer, path) in with_paths(layers()) {
             let frames = 6;
             let x = values(frames * layer.in_len(), 16);
             let w = values(layer.weight_len(), 17);
             let b = values(layer.channels_out, 18);
             let dy = values(frames * layer.out_len(), 19);
-            let y = layer.forward(frames, &x, &w, &b);
-            let all = layer.backward(frames, (&x, &w, &y, &dy), true);
-            let params = layer.backward(frames, (&x, &w, &y, &dy), false);
+            let y = layer.forward_on(frames, (&x, &w, &b), path);
+            let all = layer.backward_on(frames, (&x, &w, &y, &dy), true, path);
+            let params = layer.backward_on(frames, (&x, &w, &y, &dy), false, path);
             assert!(params.input.is_empty(), "{layer:?}");
             assert_eq!(all.input.len(), x.len(), "{layer:?}");
             assert_eq!(params.weight, all.weight, "{layer:?}");
@@ -983,25 +1084,27 @@ mod tests {
         let w = values(layer.weight_len(), 9);
         let b = values(6, 10);
         let dy = values(frames * layer.out_len(), 11);
-        let run = |threads: usize| {
+        let run = |threads: usize, path: Path| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .map(|pool| {
                     pool.install(|| {
-                        let y = layer.forward(frames, &x, &w, &b);
-                        let g = layer.backward(frames, (&x, &w, &y, &dy), true);
+                        let y = layer.forward_on(frames, (&x, &w, &b), path);
+                        let g = layer.backward_on(frames, (&x, &w, &y, &dy), true, path);
                         (y, g)
                     })
                 })
         };
-        let (Ok(one), Ok(three)) = (run(1), run(3)) else {
-            panic!("thread pools");
-        };
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&one.0), bits(&three.0));
-        assert_eq!(bits(&one.1.input), bits(&three.1.input));
-        assert_eq!(bits(&one.1.weight), bits(&three.1.weight));
-        assert_eq!(bits(&one.1.bias), bits(&three.1.bias));
+        for path in [Path::best(), Path::Im2col] {
+            let (Ok(one), Ok(three)) = (run(1, path), run(3, path)) else {
+                panic!("thread pools");
+            };
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&one.0), bits(&three.0));
+            assert_eq!(bits(&one.1.input), bits(&three.1.input));
+            assert_eq!(bits(&one.1.weight), bits(&three.1.weight));
+            assert_eq!(bits(&one.1.bias), bits(&three.1.bias));
+        }
     }
 }

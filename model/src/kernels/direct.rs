@@ -16,6 +16,7 @@
 // The module is the intrinsics: each unsafe block says why it is sound.
 #![allow(unsafe_code)]
 
+use super::Epilogue;
 use std::arch::x86_64::{
     __m256, _mm_add_ps, _mm_cvtss_f32, _mm_hadd_ps, _mm256_broadcast_ss, _mm256_castps256_ps128,
     _mm256_extractf128_ps, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_setzero_ps, _mm256_storeu_ps,
@@ -143,8 +144,9 @@ fn lane_sum(v: __m256) -> f32 {
     _mm_cvtss_f32(_mm_hadd_ps(s, s))
 }
 
-/// `out[o, i, j] += Σ_{c, ki, kj} wt[o, (c, ki, kj)] · x[c, i + ki, j + kj]` for `x` `[c, h,
-/// w]`, `wt` `[co, 9c]` (row-major) and `out` `[co, h − 2, w − 2]`; `wide` is scratch.
+/// The sums `S[o, i, j] = Σ_{c, ki, kj} wt[o, (c, ki, kj)] · x[c, i + ki, j + kj]` for `x`
+/// `[c, h, w]`, `wt` `[co, 9c]` (row-major), into `out` `[co, h − 2, w − 2]` as
+/// `epilogue` says; `wide` is scratch.
 ///
 /// # Panics
 /// If a buffer is shorter than those shapes, the frame is smaller than 3×3, or the CPU
@@ -154,6 +156,7 @@ pub(super) fn correlate(
     (wt, co): (&[f32], usize),
     out: &mut [f32],
     wide: &mut Vec<f32>,
+    epilogue: Epilogue<'_>,
 ) {
     assert!(h >= 3 && w >= 3, "3×3 window over {h}×{w}");
     let (oh, ow) = (h - 2, w - 2);
@@ -188,9 +191,24 @@ pub(super) fn correlate(
         }
         o0 += rows;
     }
-    for (dst, src) in out[..co * oh * ow].chunks_mut(ow).zip(wide.chunks(w)) {
-        for (d, s) in dst.iter_mut().zip(src) {
-            *d += s;
+    let rows = out[..co * oh * ow].chunks_mut(ow).zip(wide.chunks(w));
+    match epilogue {
+        Epilogue::Accumulate => {
+            for (dst, src) in rows {
+                for (d, s) in dst.iter_mut().zip(src) {
+                    *d += s;
+                }
+            }
+        }
+        Epilogue::BiasLeaky(bias, slope) => {
+            let slope = slope.unwrap_or(1.0);
+            for (r, (dst, src)) in rows.enumerate() {
+                let b = bias[r / oh];
+                for (d, s) in dst.iter_mut().zip(src) {
+                    let v = b + s;
+                    *d = if v < 0.0 { v * slope } else { v };
+                }
+            }
         }
     }
 }
