@@ -2,6 +2,7 @@
 //! spatial soft argmax, the image-feature encoder, the inverse soft argmax (heatmaps at
 //! points) and the transposed-convolution decoder.
 
+use crate::fastattention::{fused_heatmap_features, fused_soft_argmax};
 use crate::fastconv::{Kernels, conv3x3, fast_path_applies};
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
@@ -29,6 +30,8 @@ fn linspace(n: usize, device: &Device) -> Tensor<1> {
 #[derive(Module, Debug)]
 pub struct SpatialSoftmax {
     temperature: f64,
+    #[module(skip)]
+    kernels: Kernels,
 }
 
 /// Configuration of [`SpatialSoftmax`].
@@ -44,13 +47,23 @@ impl SpatialSoftmaxConfig {
     pub fn init(&self) -> SpatialSoftmax {
         SpatialSoftmax {
             temperature: self.temperature,
+            kernels: Kernels::default(),
         }
     }
 }
 
 impl SpatialSoftmax {
+    /// Chooses the implementation: [`Kernels::Fast`] fuses the layer into one operation
+    /// on burn-flex ([`crate::fastattention`]); the same results to float precision.
+    pub fn set_kernels(&mut self, kernels: Kernels) {
+        self.kernels = kernels;
+    }
+
     /// Expected coordinates of each feature map.
     pub fn forward(&self, features: Tensor<4>) -> Tensor<3> {
+        if self.kernels == Kernels::Fast && fast_path_applies(&features) {
+            return fused_soft_argmax(features, self.temperature);
+        }
         let [b, k, h, w] = features.dims();
         let device = features.device();
         // [b, k, h*w]
@@ -273,7 +286,12 @@ impl ImageDecoder {
 
     /// Reconstructs an image from points and features.
     pub fn forward(&self, points: Tensor<3>, features: Tensor<4>) -> Tensor<4> {
-        let x = self.heatmap.forward(points) * features; // [b, k, 58, 58]
+        // [b, k, 58, 58]
+        let x = if self.kernels == Kernels::Fast && fast_path_applies(&features) {
+            fused_heatmap_features(points, features, self.heatmap.heatmap_size)
+        } else {
+            self.heatmap.forward(points) * features
+        };
         if self.fast(&x) {
             let x = fast_deconv(&self.deconv1, x); // [b, 32, 60, 60]
             let x = fast_deconv(&self.deconv2, x); // [b, 16, 62, 62]

@@ -20,6 +20,7 @@ pub use burn;
 pub mod attention;
 pub mod checkpoint;
 pub mod data;
+pub mod fastattention;
 pub mod fastconv;
 pub mod kernels;
 pub mod loss;

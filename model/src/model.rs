@@ -241,9 +241,10 @@ pub fn at<const D: usize, const E: usize>(x: &Tensor<D>, t: usize) -> Tensor<E> 
 }
 
 impl DplModel {
-    /// Chooses the implementation of the image layers (encoders and decoder).
+    /// Chooses the implementation of the image layers (encoders, soft argmax, decoder).
     pub fn set_kernels(&mut self, kernels: crate::fastconv::Kernels) {
         self.attention.set_kernels(kernels);
+        self.softmax.set_kernels(kernels);
         self.features.set_kernels(kernels);
         self.decoder.set_kernels(kernels);
     }
