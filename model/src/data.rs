@@ -7,6 +7,7 @@ use crate::normalize::Bounds;
 use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -409,31 +410,49 @@ impl NoiseConfig {
                 }
             }
         }
+        // Frames in parallel, each from its own stream of one seed drawn here: the same
+        // values for any number of threads.
+        let seed: u64 = rng.random();
+        images
+            .par_chunks_exact_mut(frame)
+            .enumerate()
+            .for_each(|(k, f)| self.apply_frame(f, &mut self::rng(seed, k as u64)));
+    }
+
+    /// The brightness shift and pixel noise of one frame.
+    fn apply_frame(&self, f: &mut [f32], rng: &mut ChaCha8Rng) {
         let sigma = self.image_noise as f32;
         let bright = self.brightness as f32;
-        for f in images.chunks_exact_mut(frame) {
-            let shift = if bright > 0.0 {
-                rng.random_range(-bright..=bright)
+        let shift = if bright > 0.0 {
+            rng.random_range(-bright..=bright)
+        } else {
+            0.0
+        };
+        for pair in f.chunks_mut(2) {
+            let n = if sigma > 0.0 {
+                gaussian_pair(rng).map(|n| sigma * n)
             } else {
-                0.0
+                [0.0; 2]
             };
-            for x in f.iter_mut() {
-                let n = if sigma > 0.0 {
-                    sigma * gaussian(rng)
-                } else {
-                    0.0
-                };
+            for (x, n) in pair.iter_mut().zip(n) {
                 *x = (*x + shift + n).clamp(0.0, 1.0);
             }
         }
     }
 }
 
-/// A standard normal sample (Box–Muller).
-fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
+/// Two independent standard normal samples (Box–Muller, both of its outputs).
+fn gaussian_pair(rng: &mut ChaCha8Rng) -> [f32; 2] {
     let u1: f32 = rng.random_range(f32::EPSILON..1.0);
     let u2: f32 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+    let r = (-2.0 * u1.ln()).sqrt();
+    let (sin, cos) = (std::f32::consts::TAU * u2).sin_cos();
+    [r * cos, r * sin]
+}
+
+/// A standard normal sample.
+fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
+    gaussian_pair(rng)[0]
 }
 
 /// A generator seeded from `seed` and a stream number (epoch, purpose…).
@@ -544,6 +563,45 @@ mod tests {
                 expected: 3
             })
         ));
+    }
+
+    /// The image noise has the configured spread, the same values for any thread count,
+    /// and other values for another seed.
+    #[test]
+    fn image_noise_is_gaussian_and_independent_of_the_thread_count() {
+        let config = NoiseConfig {
+            joint_noise: 0.0,
+            image_noise: 0.1,
+            brightness: 0.0,
+        };
+        let frame = 3 * 32 * 32;
+        let noisy = |threads: usize, seed: u64| {
+            let mut images = vec![0.5f32; 6 * frame];
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build();
+            let Ok(pool) = pool else {
+                panic!("thread pool");
+            };
+            pool.install(|| config.apply(&mut images, frame, &mut [], &mut rng(seed, 3)));
+            images
+        };
+        let one = noisy(1, 7);
+        assert_eq!(one, noisy(3, 7));
+        assert_ne!(one, noisy(1, 8));
+        let n = one.len() as f64;
+        let mean = one.iter().map(|&v| v as f64 - 0.5).sum::<f64>() / n;
+        let var = one
+            .iter()
+            .map(|&v| (v as f64 - 0.5 - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        assert!(mean.abs() < 0.003, "mean {mean}");
+        assert!((var.sqrt() - 0.1).abs() < 0.002, "σ {}", var.sqrt());
+        // Neighbouring pixels (the two outputs of one Box–Muller draw) are uncorrelated.
+        let pairs = one
+            .chunks(2)
+            .map(|p| (p[0] as f64 - 0.5) * (p[1] as f64 - 0.5));
+        let corr = pairs.sum::<f64>() / (n / 2.0) / var;
+        assert!(corr.abs() < 0.05, "correlation {corr}");
     }
 
     #[test]
