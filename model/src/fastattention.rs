@@ -5,9 +5,11 @@
 //! burn's composition of these layers ([`SpatialSoftmax`](crate::attention::SpatialSoftmax),
 //! [`InverseSpatialSoftmax`](crate::attention::InverseSpatialSoftmax) times the features)
 //! makes ten to twenty passes over `[b, k, h, w]` tensors forward and back: ~12 % of a
-//! Table-I training step. Here the soft argmax is two passes forward (max; exp, sum and
-//! moments) and one back, and the heatmap is separable, `exp(−(gx − x)²/s) · exp(−(gy −
-//! y)²/s)`, so it needs `h + w` exponentials per map instead of `h · w`. The results agree
+//! Table-I training step. Here each map is one task that stays in cache: the soft argmax
+//! runs three loops over it forward (max; exp and sum; normalisation and moments) and
+//! recomputes them in its backward before two more (no probabilities kept between the
+//! two), and the heatmap is separable, `exp(−(gx − x)²/s) · exp(−(gy − y)²/s)`, so it
+//! needs `h + w` exponentials per map instead of `h · w`. The results agree
 //! with burn's composition to float precision (tested); they are not the same bits. Other
 //! backends and [`Kernels::Reference`](crate::fastconv::Kernels::Reference) use burn's
 //! composition.
