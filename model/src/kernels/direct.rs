@@ -59,9 +59,7 @@ pub(super) fn weight_grad(
         dst[..ow].copy_from_slice(src);
     }
     let frame = Frame { x, nb, h, w };
-    let mut a0 = 0;
-    while a0 < na {
-        let rows = if na - a0 >= 4 { 4 } else { 1 };
+    for (a0, rows) in channel_blocks(na) {
         let g = &wide[a0 * len..(a0 + rows) * len];
         let dw = &mut dw[a0 * nb * 9..(a0 + rows) * nb * 9];
         // SAFETY: AVX2 and FMA are present (asserted above).
@@ -72,8 +70,16 @@ pub(super) fn weight_grad(
                 block::<1>(g, &frame, dw);
             }
         }
-        a0 += rows;
     }
+}
+
+/// The channel blocks a kernel runs: `(first, count)`, four at a time, then one at a time.
+fn channel_blocks(n: usize) -> impl Iterator<Item = (usize, usize)> {
+    let fours = n / 4 * 4;
+    (0..fours)
+        .step_by(4)
+        .map(|c| (c, 4))
+        .chain((fours..n).map(|c| (c, 1)))
 }
 
 /// The shifted operand: `[nb, h, w]`.
@@ -176,9 +182,7 @@ pub(super) fn correlate(
         h,
         w,
     };
-    let mut o0 = 0;
-    while o0 < co {
-        let rows = if co - o0 >= 4 { 4 } else { 1 };
+    for (o0, rows) in channel_blocks(co) {
         let wt = &wt[o0 * 9 * channels..(o0 + rows) * 9 * channels];
         let wide = &mut wide[o0 * len..(o0 + rows) * len];
         // SAFETY: AVX2 and FMA are present (asserted above).
@@ -189,7 +193,6 @@ pub(super) fn correlate(
                 correlate_block::<1>(&frame, wt, wide);
             }
         }
-        o0 += rows;
     }
     let rows = out[..co * oh * ow].chunks_mut(ow).zip(wide.chunks(w));
     match epilogue {
