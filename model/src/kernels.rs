@@ -158,8 +158,7 @@ impl Conv3x3 {
                         correlate((x, ci, h, wd), wm, y, &mut scratch.cols, (epilogue, path));
                     }
                     ConvKind::Transposed if gather => {
-                        pad2(x, ci, h, wd, &mut scratch.padded);
-                        let padded = (&scratch.padded[..], ci, h + 4, wd + 4);
+                        let padded = (pad2(x, ci, h, wd, &mut scratch.padded), ci, h + 4, wd + 4);
                         correlate(padded, wm, y, &mut scratch.cols, (epilogue, path));
                     }
                     ConvKind::Transposed => {
@@ -308,8 +307,12 @@ impl Conv3x3 {
         let (oh, ow) = (self.out_height(), self.out_width());
         match self.kind {
             ConvKind::Conv if self.gather_input_grad(path) => {
-                pad2(dz, co, oh, ow, &mut scratch.padded);
-                let padded = (&scratch.padded[..], co, oh + 4, ow + 4);
+                let padded = (
+                    pad2(dz, co, oh, ow, &mut scratch.padded),
+                    co,
+                    oh + 4,
+                    ow + 4,
+                );
                 let finish = (Epilogue::Accumulate, path);
                 correlate(padded, w_gather, dx, &mut scratch.cols, finish);
             }
@@ -335,7 +338,15 @@ impl Conv3x3 {
 #[derive(Debug, Default)]
 struct Scratch {
     cols: Vec<f32>,
-    padded: Vec<f32>,
+    padded: Padded,
+}
+
+/// A frame with a border of two zeros, and the `[c, h, w]` it was laid out for: the
+/// border is written once per shape, each frame then fills the inside only.
+#[derive(Debug, Default)]
+struct Padded {
+    shape: (usize, usize, usize),
+    data: Vec<f32>,
 }
 
 /// Floats in one tile's im2col buffer (~768 KB, within a core's L2 cache).
@@ -360,16 +371,20 @@ fn flip_transpose(w: &[f32], na: usize, nb: usize) -> Vec<f32> {
 }
 
 /// `x` `[c, h, w]` with a border of two zeros: `[c, h + 4, w + 4]` into `out`.
-fn pad2(x: &[f32], channels: usize, h: usize, w: usize, out: &mut Vec<f32>) {
+fn pad2<'a>(x: &[f32], channels: usize, h: usize, w: usize, out: &'a mut Padded) -> &'a [f32] {
     let (ph, pw) = (h + 4, w + 4);
-    out.clear();
-    out.resize(channels * ph * pw, 0.0);
+    if out.shape != (channels, h, w) {
+        out.shape = (channels, h, w);
+        out.data.clear();
+        out.data.resize(channels * ph * pw, 0.0);
+    }
     for c in 0..channels {
         for i in 0..h {
             let src = &x[(c * h + i) * w..][..w];
-            out[(c * ph + i + 2) * pw + 2..][..w].copy_from_slice(src);
+            out.data[(c * ph + i + 2) * pw + 2..][..w].copy_from_slice(src);
         }
     }
+    &out.data
 }
 
 /// Calls `f(i0, n, cols)` for each row tile of the valid 3×3 window over `x` `[c, h, w]`:
@@ -954,12 +969,17 @@ mod tests {
     /// Shapes for the direct kernels: rows that end inside and at a vector of eight, one,
     /// two and three vectors of 24 per row, channel blocks of four and a remainder, and a
     /// 3×3 frame (no vector at all).
-    const DIRECT_SHAPES: [(usize, usize, usize, usize); 5] = [
+    /// Channel counts that make every block width of the kernels (1 to 6 rows), and a
+    /// larger frame (38 · 40 positions).
+    const DIRECT_SHAPES: [(usize, usize, usize, usize); 8] = [
         (8, 3, 12, 20),
         (5, 4, 9, 21),
         (3, 2, 3, 3),
         (16, 7, 11, 10),
         (4, 16, 8, 66),
+        (1, 2, 5, 7),
+        (2, 3, 6, 9),
+        (6, 2, 40, 40),
     ];
 
     /// The direct AVX2 correlation against the im2col + `gemm` form and the definition.
@@ -1046,6 +1066,43 @@ mod tests {
                         );
                     }
                 }
+            }
+        }
+    }
+
+    /// The kernels' channel blocks do not change a value: each output channel (each row
+    /// of the weight gradient) computed alone gives the same bits as in its block.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_channel_blocks_do_not_change_the_bits() {
+        if !super::direct::available() {
+            return;
+        }
+        for (n, c, h, w) in DIRECT_SHAPES {
+            let (oh, ow) = (h - 2, w - 2);
+            let plane = oh * ow;
+            let x = values(c * h * w, 26);
+            let wt = values(n * 9 * c, 27);
+            let mut together = vec![0.0; n * plane];
+            let input = (&x[..], c, h, w);
+            let add = Epilogue::Accumulate;
+            super::direct::correlate(input, (&wt, n), &mut together, &mut Vec::new(), add);
+            let g = values(n * plane, 28);
+            let mut dw = vec![0.0; n * c * 9];
+            super::direct::weight_grad((&g, n), input, &mut dw, &mut Vec::new());
+            for o in 0..n {
+                let mut alone = vec![0.0; plane];
+                let row = &wt[o * 9 * c..(o + 1) * 9 * c];
+                super::direct::correlate(input, (row, 1), &mut alone, &mut Vec::new(), add);
+                assert_eq!(
+                    alone,
+                    together[o * plane..(o + 1) * plane],
+                    "{n} {c} {h}×{w}"
+                );
+                let mut dw_row = vec![0.0; c * 9];
+                let g_row = &g[o * plane..(o + 1) * plane];
+                super::direct::weight_grad((g_row, 1), input, &mut dw_row, &mut Vec::new());
+                assert_eq!(dw_row, dw[o * c * 9..(o + 1) * c * 9], "{n} {c} {h}×{w}");
             }
         }
     }

@@ -9,9 +9,13 @@
 //! the matrix, at a third to a half of the other layers' rate. Here both products read
 //! shifted rows of `x` straight from the frame: a `w`-wide layout (two padding columns
 //! per row) makes each tap one sweep over `(h − 2) · w` consecutive positions, eight at a
-//! time, with 12 accumulators in registers (4 channels × 3 vectors or 3 taps). The sums
-//! run in a fixed order, so the results do not depend on the thread count; they differ
-//! from the `gemm` form's in the last bits (another order).
+//! time, with up to 12 accumulators in registers: the correlation holds up to 6 output
+//! channels × 2 vectors (with 4 × 3, the 12 sums, 3 shifted loads and a weight took all 16
+//! registers and the compiler spilled to the stack: a fifth slower), the weight gradient
+//! 4 rows × 3 taps.
+//! Every output sums its terms in one fixed order whatever the block, so the
+//! results do not depend on the blocking or the thread count; they differ from the
+//! `gemm` form's in the last bits (another order).
 
 // The module is the intrinsics: each unsafe block says why it is sound.
 #![allow(unsafe_code)]
@@ -53,33 +57,44 @@ pub(super) fn weight_grad(
         "the AVX2 weight gradient on a CPU without AVX2 and FMA"
     );
     let len = oh * w;
-    wide.clear();
-    wide.resize(na * len, 0.0);
+    let wide = grown(wide, na * len);
     for (dst, src) in wide.chunks_mut(w).zip(g[..na * oh * ow].chunks(ow)) {
         dst[..ow].copy_from_slice(src);
+        dst[ow..].fill(0.0);
     }
     let frame = Frame { x, nb, h, w };
-    for (a0, rows) in channel_blocks(na) {
+    for (a0, rows) in even_blocks(na, 4) {
         let g = &wide[a0 * len..(a0 + rows) * len];
         let dw = &mut dw[a0 * nb * 9..(a0 + rows) * nb * 9];
         // SAFETY: AVX2 and FMA are present (asserted above).
         unsafe {
-            if rows == 4 {
-                block::<4>(g, &frame, dw);
-            } else {
-                block::<1>(g, &frame, dw);
+            match rows {
+                4 => block::<4>(g, &frame, dw),
+                3 => block::<3>(g, &frame, dw),
+                2 => block::<2>(g, &frame, dw),
+                _ => block::<1>(g, &frame, dw),
             }
         }
     }
 }
 
-/// The channel blocks a kernel runs: `(first, count)`, four at a time, then one at a time.
-fn channel_blocks(n: usize) -> impl Iterator<Item = (usize, usize)> {
-    let fours = n / 4 * 4;
-    (0..fours)
-        .step_by(4)
-        .map(|c| (c, 4))
-        .chain((fours..n).map(|c| (c, 1)))
+/// The first `n` floats of `buffer`, grown (with zeros) where it is shorter: the kernels
+/// write every value they read back, so it is not cleared between frames.
+fn grown(buffer: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if buffer.len() < n {
+        buffer.resize(n, 0.0);
+    }
+    &mut buffer[..n]
+}
+
+/// `n` channels in the fewest blocks of at most `widest`, as even as they go (8 → 4 + 4,
+/// 16 → 5 + 5 + 6, not 6 + 2 or 6 + 6 + 4: a narrow block has fewer sums per load).
+fn even_blocks(n: usize, widest: usize) -> impl Iterator<Item = (usize, usize)> {
+    let count = n.div_ceil(widest);
+    (0..count).map(move |i| {
+        let first = i * n / count;
+        (first, (i + 1) * n / count - first)
+    })
 }
 
 /// The shifted operand: `[nb, h, w]`.
@@ -174,27 +189,38 @@ pub(super) fn correlate(
         "the AVX2 correlation on a CPU without AVX2 and FMA"
     );
     let len = oh * w;
-    wide.clear();
-    wide.resize(co * len, 0.0);
+    // Every position the epilogue reads is written first (see `correlate_block`).
+    let wide = grown(wide, co * len);
     let frame = Frame {
         x,
         nb: channels,
         h,
         w,
     };
-    for (o0, rows) in channel_blocks(co) {
+    for (o0, rows) in even_blocks(co, 6) {
         let wt = &wt[o0 * 9 * channels..(o0 + rows) * 9 * channels];
         let wide = &mut wide[o0 * len..(o0 + rows) * len];
         // SAFETY: AVX2 and FMA are present (asserted above).
         unsafe {
-            if rows == 4 {
-                correlate_block::<4>(&frame, wt, wide);
-            } else {
-                correlate_block::<1>(&frame, wt, wide);
+            match rows {
+                6 => correlate_block::<6, 2>(&frame, wt, wide),
+                5 => correlate_block::<5, 2>(&frame, wt, wide),
+                4 => correlate_block::<4, 2>(&frame, wt, wide),
+                3 => correlate_block::<3, 3>(&frame, wt, wide),
+                2 => correlate_block::<2, 4>(&frame, wt, wide),
+                _ => correlate_block::<1, 4>(&frame, wt, wide),
             }
         }
     }
-    let rows = out[..co * oh * ow].chunks_mut(ow).zip(wide.chunks(w));
+    // SAFETY: AVX2 and FMA are present (asserted above).
+    unsafe { finish(&mut out[..co * oh * ow], (wide, oh, w), epilogue) };
+}
+
+/// The wide sums `S` `[co, oh, w]` into `out` `[co, oh, w − 2]` as `epilogue` says
+/// (compiled for AVX2, so the loops run eight lanes wide).
+#[target_feature(enable = "avx2,fma")]
+fn finish(out: &mut [f32], (wide, oh, w): (&[f32], usize, usize), epilogue: Epilogue<'_>) {
+    let rows = out.chunks_mut(w - 2).zip(wide.chunks(w));
     match epilogue {
         Epilogue::Accumulate => {
             for (dst, src) in rows {
@@ -224,7 +250,11 @@ pub(super) fn correlate(
 /// `(c + 1) · h · w`) and write eight to `out[r · len + q]` for `q + 8 ≤ len`: in bounds
 /// by the caller's size checks.
 #[target_feature(enable = "avx2,fma")]
-unsafe fn correlate_block<const R: usize>(f: &Frame<'_>, wt: &[f32], out: &mut [f32]) {
+unsafe fn correlate_block<const R: usize, const V: usize>(
+    f: &Frame<'_>,
+    wt: &[f32],
+    out: &mut [f32],
+) {
     let (h, w, c) = (f.h, f.w, f.nb);
     let len = (h - 2) * w;
     let taps = 9 * c;
@@ -232,9 +262,9 @@ unsafe fn correlate_block<const R: usize>(f: &Frame<'_>, wt: &[f32], out: &mut [
     let vector_end = len.saturating_sub(2) / 8 * 8;
     let mut q = 0;
     // SAFETY (both loops): the bounds in the function's contract.
-    while q + 24 <= vector_end {
-        unsafe { correlate_vectors::<R, 3>(f, wt, out, q) };
-        q += 24;
+    while q + 8 * V <= vector_end {
+        unsafe { correlate_vectors::<R, V>(f, wt, out, q) };
+        q += 8 * V;
     }
     while q < vector_end {
         unsafe { correlate_vectors::<R, 1>(f, wt, out, q) };
