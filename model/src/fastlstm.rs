@@ -6,11 +6,11 @@
 //! with [`Kernels::Reference`](crate::fastconv::Kernels::Reference)) is fourteen
 //! operations per cell and step — four slices, three sigmoids, two tanh, four products
 //! and a sum — each a node of the autodiff graph over a `[b, n]` tensor of a few hundred
-//! floats, so the recurrent part's time goes to bookkeeping, not arithmetic (a quarter
-//! of a 32-px training step of (iii), whose five cells run 80 steps). Here it is one
-//! node; the backward recomputes the activations from the pre-activations it keeps. The
-//! results agree with burn's composition to float precision (tested); they are not the
-//! same bits.
+//! floats, so the recurrent part's time goes to bookkeeping, not arithmetic (about a
+//! fifth of a 32-px training step of (iii) on one thread, whose five cells run 80 steps:
+//! 77 of 415 ms). Here it is one node; the backward recomputes the activations from the
+//! pre-activations it keeps. The results agree with burn's composition to float
+//! precision (tested); they are not the same bits.
 
 use crate::fastconv::{dims, tensor, values};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
