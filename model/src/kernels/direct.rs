@@ -11,11 +11,10 @@
 //! per row) makes each tap one sweep over `(h − 2) · w` consecutive positions, eight at a
 //! time, with up to 12 accumulators in registers: the correlation holds up to 6 output
 //! channels × 2 vectors (with 4 × 3, the 12 sums, 3 shifted loads and a weight took all 16
-//! registers and the compiler spilled to the stack: a fifth slower), the weight gradient
-//! 4 rows × 3 taps.
-//! Every output sums its terms in one fixed order whatever the block, so the
-//! results do not depend on the blocking or the thread count; they differ from the
-//! `gemm` form's in the last bits (another order).
+//! registers and the compiler spilled to the stack: conv2's forward took 1.3× as long),
+//! the weight gradient 4 rows × 3 taps. Every output sums its terms in one fixed order
+//! whatever the block, so the results do not depend on the blocking or the thread count;
+//! they differ from the `gemm` form's in the last bits (another order).
 
 // The module is the intrinsics: each unsafe block says why it is sound.
 #![allow(unsafe_code)]
