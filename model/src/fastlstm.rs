@@ -180,8 +180,23 @@ pub fn fused_lstm_gates(gates: Tensor<2>, c: Tensor<2>) -> (Tensor<2>, Tensor<2>
 mod tests {
     use crate::fastconv::Kernels;
     use crate::recurrent::{CellState, LstmCellConfig};
-    use crate::test_tensors::{close, tensor, vec};
     use burn::prelude::*;
+
+    fn tensor(shape: [usize; 2], seed: u32, d: &Device) -> Tensor<2> {
+        let n = shape[0] * shape[1];
+        let v: Vec<f32> = (0..n)
+            .map(|i| {
+                let h = (i as u32).wrapping_mul(2_654_435_761).wrapping_add(seed) >> 8;
+                (h % 2000) as f32 / 500.0 - 2.0
+            })
+            .collect();
+        Tensor::<1>::from_floats(v.as_slice(), d).reshape(shape)
+    }
+
+    fn vec(t: Option<Tensor<2>>) -> Vec<f32> {
+        t.and_then(|t| t.into_data().try_to_vec::<f32>().ok())
+            .unwrap_or_default()
+    }
 
     /// Two steps of a cell with the fused gates against burn's composition: the states
     /// and the gradients of the input, the first state and a weight, to float precision.
@@ -193,9 +208,9 @@ mod tests {
         let run = |kernels: Kernels| {
             let mut cell = cell.clone();
             cell.set_kernels(kernels);
-            let x = tensor([b, d_in], 1, &d).mul_scalar(2.0).require_grad();
-            let h0 = tensor([b, n], 2, &d).mul_scalar(2.0).require_grad();
-            let c0 = tensor([b, n], 3, &d).mul_scalar(2.0).require_grad();
+            let x = tensor([b, d_in], 1, &d).require_grad();
+            let h0 = tensor([b, n], 2, &d).require_grad();
+            let c0 = tensor([b, n], 3, &d).require_grad();
             let s1 = cell.forward(
                 x.clone(),
                 &CellState {
@@ -219,7 +234,11 @@ mod tests {
         };
         let (fast, reference) = (run(Kernels::Fast), run(Kernels::Reference));
         for (k, (a, b)) in fast.iter().zip(&reference).enumerate() {
-            close(a, b, 1e-5, &format!("output {k}"));
+            assert!(!b.is_empty() && a.len() == b.len(), "output {k}");
+            let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
+            for (x, y) in a.iter().zip(b) {
+                assert!((x - y).abs() <= 1e-5 * scale, "output {k}: {x} vs {y}");
+            }
         }
     }
 }

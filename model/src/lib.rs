@@ -31,8 +31,6 @@ pub mod policy;
 pub mod profile;
 pub mod recurrent;
 pub mod synthetic;
-#[cfg(test)]
-mod test_tensors;
 pub mod train;
 
 pub use checkpoint::{Checkpoint, CheckpointError, TaskMetadata};
