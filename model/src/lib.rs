@@ -22,7 +22,6 @@ pub mod checkpoint;
 pub mod data;
 pub mod fastattention;
 pub mod fastconv;
-pub mod fastlstm;
 pub mod kernels;
 pub mod loss;
 pub mod model;

@@ -241,10 +241,8 @@ pub fn at<const D: usize, const E: usize>(x: &Tensor<D>, t: usize) -> Tensor<E> 
 }
 
 impl DplModel {
-    /// Chooses the implementation of the image layers (encoders, soft argmax, decoder)
-    /// and of the recurrent part's LSTM gates.
+    /// Chooses the implementation of the image layers (encoders, soft argmax, decoder).
     pub fn set_kernels(&mut self, kernels: crate::fastconv::Kernels) {
-        self.recurrent.set_kernels(kernels);
         self.attention.set_kernels(kernels);
         self.softmax.set_kernels(kernels);
         self.features.set_kernels(kernels);
