@@ -15,7 +15,6 @@
 //! composition.
 
 use crate::fastconv::{dims, tensor, values};
-use crate::kernels::sum_lanes;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
@@ -70,18 +69,20 @@ fn grid(n: usize) -> Vec<f32> {
 /// composition), its expected coordinates `(x, y)` and the largest logit.
 fn softmax_moments(x: &[f32], (h, w): (usize, usize), t: f32, p: &mut [f32]) -> ([f32; 2], f32) {
     let max = x.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v / t));
-    let sum = sum_lanes(h * w, |j| {
-        p[j] = (x[j] / t - max).max(-LOGIT_FLOOR).exp();
-        p[j]
-    });
+    let mut sum = 0.0f32;
+    for (p, &v) in p.iter_mut().zip(x) {
+        *p = (v / t - max).max(-LOGIT_FLOOR).exp();
+        sum += *p;
+    }
     let (gx, gy) = (grid(w), grid(h));
     let (mut mx, mut my) = (0.0f32, 0.0f32);
     for (i, row) in p.chunks_mut(w).enumerate() {
-        let row_sum = sum_lanes(w, |j| {
-            row[j] /= sum;
-            row[j]
-        });
-        mx += sum_lanes(w, |j| row[j] * gx[j]);
+        let mut row_sum = 0.0f32;
+        for (p, g) in row.iter_mut().zip(&gx) {
+            *p /= sum;
+            mx += *p * g;
+            row_sum += *p;
+        }
         my += row_sum * gy[i];
     }
     ([mx, my], max)
@@ -117,9 +118,12 @@ pub fn soft_argmax_backward(
             let (_, max) = softmax_moments(x, (h, w), t, dx);
             let (gx, gy) = (grid(w), grid(h));
             let dp = |i: usize, j: usize| gx[j] * g[0] + gy[i] * g[1];
-            let mean: f32 = (dx.chunks(w).enumerate())
-                .map(|(i, row)| sum_lanes(w, |j| row[j] * dp(i, j)))
-                .fold(0.0, |m, r| m + r);
+            let mut mean = 0.0f32;
+            for (i, row) in dx.chunks(w).enumerate() {
+                for (j, p) in row.iter().enumerate() {
+                    mean += p * dp(i, j);
+                }
+            }
             for (i, (row, xrow)) in dx.chunks_mut(w).zip(x.chunks(w)).enumerate() {
                 for (j, (d, &v)) in row.iter_mut().zip(xrow).enumerate() {
                     let live = v / t - max >= -LOGIT_FLOOR;
@@ -192,12 +196,14 @@ pub fn heatmap_features_backward(
                 .zip(g.chunks(w))
                 .enumerate()
             {
-                let row = sum_lanes(w, |j| {
+                let mut row = 0.0f32;
+                for j in 0..w {
                     let heat = ey[i] * ex[j];
                     dfrow[j] = grow[j] * heat;
-                    dfrow[j] * frow[j]
-                });
-                sx += sum_lanes(w, |j| dfrow[j] * frow[j] * (gx[j] - pt[0]));
+                    let dh = grow[j] * frow[j] * heat;
+                    sx += dh * (gx[j] - pt[0]);
+                    row += dh;
+                }
                 sy += row * (gy[i] - pt[1]);
             }
             dpt[0] = 2.0 * sx / size;

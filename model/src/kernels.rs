@@ -326,6 +326,10 @@ impl Conv3x3 {
 
 /// `dz` = `dy` through the activation (times the slope where `y` ≤ 0; `None`: `dy`
 /// itself), and each `plane`'s sum of `dz` (the bias gradient) added to `db`.
+///
+/// A plane is summed in eight partial sums (position `p` into sum `p mod 8`) joined
+/// pairwise: one fixed order, which the CPU runs in vector lanes, where a single running
+/// sum is a chain of dependent additions (it was 7 % of a training step).
 fn activation_grad(
     (dy, y, slope): (&[f32], &[f32], Option<f32>),
     dz: &mut [f32],
@@ -339,30 +343,25 @@ fn activation_grad(
         .zip(y.chunks(plane))
         .zip(db.iter_mut())
     {
-        *db += sum_lanes(plane, |p| {
-            dz[p] = if y[p] > 0.0 { dy[p] } else { dy[p] * slope };
-            dz[p]
-        });
-    }
-}
-
-/// `Σ term(j)` for `j` in `0..n`, as eight partial sums (term `j` into sum `j mod 8`)
-/// joined pairwise: one fixed order, with eight independent additions in flight where a
-/// single running sum is a chain of dependent ones (in the bias gradient that chain was
-/// 7 % of a training step). `term` is called once per `j`, in order.
-pub(crate) fn sum_lanes(n: usize, mut term: impl FnMut(usize) -> f32) -> f32 {
-    let mut lanes = [0.0f32; 8];
-    let full = n / 8 * 8;
-    for j in (0..full).step_by(8) {
-        for (l, lane) in lanes.iter_mut().enumerate() {
-            *lane += term(j + l);
+        let mut lanes = [0.0f32; 8];
+        let full = plane / 8 * 8;
+        for p in (0..full).step_by(8) {
+            let z: &mut [f32; 8] = (&mut dz[p..p + 8]).try_into().expect("8 lanes");
+            let g: &[f32; 8] = dy[p..p + 8].try_into().expect("8 lanes");
+            let v: &[f32; 8] = y[p..p + 8].try_into().expect("8 lanes");
+            for l in 0..8 {
+                z[l] = if v[l] > 0.0 { g[l] } else { g[l] * slope };
+                lanes[l] += z[l];
+            }
         }
+        for p in full..plane {
+            dz[p] = if y[p] > 0.0 { dy[p] } else { dy[p] * slope };
+            lanes[p % 8] += dz[p];
+        }
+        let quads = [lanes[0] + lanes[1], lanes[2] + lanes[3]];
+        let quads = (quads, [lanes[4] + lanes[5], lanes[6] + lanes[7]]);
+        *db += (quads.0[0] + quads.0[1]) + (quads.1[0] + quads.1[1]);
     }
-    for j in full..n {
-        lanes[j % 8] += term(j);
-    }
-    let [a, b, c, d, e, f, g, h] = lanes;
-    ((a + b) + (c + d)) + ((e + f) + (g + h))
 }
 
 /// Reusable buffers of one worker.
