@@ -233,7 +233,17 @@ impl Conv3x3 {
                     let x = &x[f * in_len..(f + 1) * in_len];
                     let y = &y[f * out_len..(f + 1) * out_len];
                     let dy = &dy[f * out_len..(f + 1) * out_len];
-                    activation_grad((dy, y, self.slope), &mut dz, &mut db, oh * ow);
+                    match self.slope {
+                        Some(slope) => {
+                            for ((z, &g), &v) in dz.iter_mut().zip(dy).zip(y) {
+                                *z = if v > 0.0 { g } else { g * slope };
+                            }
+                        }
+                        None => dz.copy_from_slice(dy),
+                    }
+                    for (o, row) in dz.chunks(oh * ow).enumerate() {
+                        db[o] += row.iter().sum::<f32>();
+                    }
                     match self.kind {
                         // dW[co, 9ci] += dZ[co, P] · im2col(x)ᵀ
                         ConvKind::Conv => {
@@ -321,46 +331,6 @@ impl Conv3x3 {
                 );
             }
         }
-    }
-}
-
-/// `dz` = `dy` through the activation (times the slope where `y` ≤ 0; `None`: `dy`
-/// itself), and each `plane`'s sum of `dz` (the bias gradient) added to `db`.
-///
-/// A plane is summed in eight partial sums (position `p` into sum `p mod 8`) joined
-/// pairwise: one fixed order, which the CPU runs in vector lanes, where a single running
-/// sum is a chain of dependent additions (it was 7 % of a training step).
-fn activation_grad(
-    (dy, y, slope): (&[f32], &[f32], Option<f32>),
-    dz: &mut [f32],
-    db: &mut [f32],
-    plane: usize,
-) {
-    let slope = slope.unwrap_or(1.0);
-    for (((dz, dy), y), db) in dz
-        .chunks_mut(plane)
-        .zip(dy.chunks(plane))
-        .zip(y.chunks(plane))
-        .zip(db.iter_mut())
-    {
-        let mut lanes = [0.0f32; 8];
-        let full = plane / 8 * 8;
-        for p in (0..full).step_by(8) {
-            let z: &mut [f32; 8] = (&mut dz[p..p + 8]).try_into().expect("8 lanes");
-            let g: &[f32; 8] = dy[p..p + 8].try_into().expect("8 lanes");
-            let v: &[f32; 8] = y[p..p + 8].try_into().expect("8 lanes");
-            for l in 0..8 {
-                z[l] = if v[l] > 0.0 { g[l] } else { g[l] * slope };
-                lanes[l] += z[l];
-            }
-        }
-        for p in full..plane {
-            dz[p] = if y[p] > 0.0 { dy[p] } else { dy[p] * slope };
-            lanes[p % 8] += dz[p];
-        }
-        let quads = [lanes[0] + lanes[1], lanes[2] + lanes[3]];
-        let quads = (quads, [lanes[4] + lanes[5], lanes[6] + lanes[7]]);
-        *db += (quads.0[0] + quads.0[1]) + (quads.1[0] + quads.1[1]);
     }
 }
 
