@@ -241,9 +241,7 @@ impl Conv3x3 {
                         }
                         None => dz.copy_from_slice(dy),
                     }
-                    for (o, row) in dz.chunks(oh * ow).enumerate() {
-                        db[o] += row.iter().sum::<f32>();
-                    }
+                    add_plane_sums(&dz, oh * ow, &mut db);
                     match self.kind {
                         // dW[co, 9ci] += dZ[co, P] · im2col(x)ᵀ
                         ConvKind::Conv => {
@@ -330,6 +328,24 @@ impl Conv3x3 {
                     (Epilogue::Accumulate, path),
                 );
             }
+        }
+    }
+}
+
+/// Adds the sum of each `plane`-long plane of `values` to its entry of `sums` (the bias
+/// gradient from `dz`). Each plane is summed from its first value to its last, as one
+/// running sum would (the same bits), but eight planes side by side: one running sum is a
+/// chain of dependent additions, and that chain was ~7 % of a 64-px training step.
+fn add_plane_sums(values: &[f32], plane: usize, sums: &mut [f32]) {
+    for (group, sums) in values.chunks(8 * plane).zip(sums.chunks_mut(8)) {
+        let mut lanes = [-0.0f32; 8];
+        for p in 0..plane {
+            for (l, lane) in lanes.iter_mut().enumerate().take(sums.len()) {
+                *lane += group[l * plane + p];
+            }
+        }
+        for (s, lane) in sums.iter_mut().zip(lanes) {
+            *s += lane;
         }
     }
 }
@@ -1104,6 +1120,24 @@ mod tests {
                 super::direct::weight_grad((g_row, 1), input, &mut dw_row, &mut Vec::new());
                 assert_eq!(dw_row, dw[o * c * 9..(o + 1) * c * 9], "{n} {c} {h}×{w}");
             }
+        }
+    }
+
+    /// The bias gradient's plane sums, eight planes side by side, are the bits of one
+    /// running sum per plane (for any count of planes, a partial group of eight included).
+    #[test]
+    fn plane_sums_are_the_running_sums() {
+        for (planes, plane) in [(1, 7), (3, 5), (8, 9), (13, 4), (32, 33)] {
+            let terms = values(planes * plane, 29);
+            let mut sums = values(planes, 30);
+            let expected: Vec<f32> = sums
+                .iter()
+                .zip(terms.chunks(plane))
+                .map(|(s, p)| s + p.iter().sum::<f32>())
+                .collect();
+            add_plane_sums(&terms, plane, &mut sums);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&sums), bits(&expected), "{planes} planes of {plane}");
         }
     }
 
