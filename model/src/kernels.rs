@@ -305,12 +305,8 @@ impl Conv3x3 {
         let (oh, ow) = (self.out_height(), self.out_width());
         match self.kind {
             ConvKind::Conv if self.gather_input_grad(path) => {
-                let padded = (
-                    pad2(dz, co, oh, ow, &mut scratch.padded),
-                    co,
-                    oh + 4,
-                    ow + 4,
-                );
+                let border = pad2(dz, co, oh, ow, &mut scratch.padded);
+                let padded = (border, co, oh + 4, ow + 4);
                 let finish = (Epilogue::Accumulate, path);
                 correlate(padded, w_gather, dx, &mut scratch.cols, finish);
             }
