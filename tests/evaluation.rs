@@ -10,6 +10,7 @@ use dpl_model::burn::prelude::Device;
 use dpl_model::{Checkpoint, DplConfig, TaskMetadata, TrainConfig, Trainer, Variant};
 use dpl_sim::render::{Renderer, RendererConfig};
 use dpl_testbed::closed_loop::eval::{Batching, EvalOptions, EvalReport, evaluate};
+use dpl_testbed::pipeline::reproduce::Profile;
 use dpl_testbed::pipeline::training::{TrainOptions, load_split, train};
 use dpl_testbed::run::config::ConfigSources;
 use dpl_testbed::run::load_run;
@@ -43,7 +44,9 @@ fn dataset(dir: &Path) {
 fn untrained(data: &Path, out: &Path) -> Checkpoint {
     let seqs = load_split(data, dpl_tasks::Split::Train, dpl_tasks::Modality::Torques).unwrap();
     let t = Trainer::new(
-        DplConfig::new(Variant::SensoryUnion, 8).with_image_size(16),
+        DplConfig::new(Variant::SensoryUnion, 8)
+            .with_image_size(16)
+            .with_temperature(Profile::Quick.settings().temperature),
         TrainConfig::new(),
         seqs.bounds().unwrap(),
         &Device::default().autodiff(),
@@ -124,8 +127,14 @@ fn mean_progress(r: &EvalReport) -> f64 {
     r.trials.iter().map(|t| t.progress).sum::<f64>() / r.trials.len() as f64
 }
 
-/// Trains model (iii) on `data` for 60 epochs into `run` (the quick profile's batch and
-/// learning rate).
+/// Trains model (iii) on `data` for 60 epochs into `run`, with the quick profile's training
+/// settings (batch, learning rate and its schedule, attention temperature; seed 0).
+///
+/// Those settings keep the claim below from hanging on the last bits of the floats: with
+/// eipl's temperature (1e-4) and a constant rate, the trained model out-pulled the
+/// untrained one by 1 cm at 3 of 8 training seeds (a change of summation order moves a
+/// 60-epoch run as a new seed does, and flipped it once); with the quick profile's, at 8
+/// of 8, by 3–14 cm, with and without the fused LSTM gates (docs/evaluation.md).
 fn train_quick(data: &Path, run: &Path) {
     let summary = train(
         &TrainOptions {
@@ -134,10 +143,7 @@ fn train_quick(data: &Path, run: &Path) {
             sources: ConfigSources {
                 variant: Some(Variant::SensoryUnion),
                 epochs: Some(60),
-                set: vec![
-                    "train.batch_size=2".into(),
-                    "train.learning_rate=0.003".into(),
-                ],
+                set: Profile::Quick.settings().overrides(0),
                 ..Default::default()
             },
             resume: false,

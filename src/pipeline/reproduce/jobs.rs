@@ -265,7 +265,7 @@ impl<'a> Pipeline<'a> {
                 set: if resume {
                     vec![]
                 } else {
-                    profile_overrides(settings, run.seed)
+                    settings.overrides(run.seed)
                 },
             },
             resume,
@@ -635,17 +635,6 @@ fn cached_report(path: &Path, selection: Option<&Selection>) -> Option<EvalRepor
     selection
         .is_none_or(|s| s.best().epoch == report.epochs)
         .then_some(report)
-}
-
-/// The `--set` overrides of a new run of the profile.
-fn profile_overrides(settings: &ProfileSettings, seed: usize) -> Vec<String> {
-    vec![
-        format!("train.seed={seed}"),
-        format!("train.batch_size={}", settings.batch_size),
-        format!("train.learning_rate={}", settings.learning_rate),
-        format!("model.temperature={}", settings.temperature),
-        format!("train.lr_schedule={}", settings.lr_schedule.name()),
-    ]
 }
 
 /// The table cell of a task × sweep point × model from its runs' evaluations (in seed

@@ -174,6 +174,25 @@ impl ProfileSettings {
         }
     }
 
+    /// The `--set` overrides a training run of these settings gets (`dpl train`): its
+    /// seed, batch size, learning rate and schedule, and the attention's temperature.
+    ///
+    /// ```
+    /// use dpl_testbed::pipeline::reproduce::Profile;
+    /// let sets = Profile::Quick.settings().overrides(2);
+    /// assert!(sets.contains(&"train.seed=2".to_string()));
+    /// assert!(sets.contains(&"train.lr_schedule=cosine".to_string()));
+    /// ```
+    pub fn overrides(&self, seed: usize) -> Vec<String> {
+        vec![
+            format!("train.seed={seed}"),
+            format!("train.batch_size={}", self.batch_size),
+            format!("train.learning_rate={}", self.learning_rate),
+            format!("model.temperature={}", self.temperature),
+            format!("train.lr_schedule={}", self.lr_schedule.name()),
+        ]
+    }
+
     /// These settings at `c`, **at equal compute**: the epochs (and the snapshot schedule
     /// of the checkpoint selection) scale with the training demonstrations, so every point
     /// trains on as many sequences as the profile does. Epochs are rounded, and kept to
