@@ -54,15 +54,16 @@ fn quiet_mesa_device_select() {
     }
 }
 
-fn main() -> std::process::ExitCode {
+fn main() {
     tune_allocator();
     quiet_mesa_device_select();
     let args = cli::Cli::parse();
-    match cli::run(args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+    let code = match cli::run(args) {
+        Ok(()) => 0,
         Err(err) => {
             eprintln!("error: {err:#}");
-            std::process::ExitCode::FAILURE
+            1
         }
-    }
+    };
+    cli::exit(code)
 }

@@ -57,6 +57,22 @@ fn robot_info_lists_the_panda() {
     assert!((mass - 19.72).abs() < 0.01, "{mass}");
 }
 
+/// `dpl` leaves with `_exit` after flushing (`cli::exit`: a normal exit ran Mesa's and
+/// LLVM's teardown under their still-running threads and sometimes died with status 134):
+/// the exit status is still the command's, 0 or 1, and what it printed arrives whole.
+#[test]
+fn the_exit_keeps_the_status_and_the_output() {
+    let good = common::dpl(&["robot", "info", "--json"]);
+    assert_eq!(good.status.code(), Some(0));
+    let text = String::from_utf8(good.stdout).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(json["dof"], 9);
+    let bad = common::dpl(&["robot", "info", "--urdf", "/no/such.urdf"]);
+    assert_eq!(bad.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.starts_with("error: ") && err.ends_with('\n'), "{err}");
+}
+
 #[test]
 fn robot_fk_json_at_the_ready_pose() {
     let json: serde_json::Value =

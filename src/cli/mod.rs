@@ -73,6 +73,38 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// Ends the process with `code` once what `dpl` printed is flushed, without the C
+/// libraries' exit-time teardown.
+///
+/// Mesa's software drivers (llvmpipe, lavapipe) keep threads that outlive the renderer's
+/// devices. A normal exit runs the libraries' static destructors (LLVM's, libz3's) while
+/// those threads still run, and about 1 in 25 `dpl eval` processes on the 2-core machine
+/// then died with `free(): invalid pointer` or `corrupted size vs. prev_size in
+/// fastbins` (status 134) after writing all their results — a core dump showed the main
+/// thread in `_dl_fini` and a thread freeing its malloc cache; a Slurm or Kubernetes job
+/// ending so counts as failed. Every file `dpl` writes is closed before its command
+/// returns, so all that is left to do is flush stdout and stderr; `_exit` then ends every
+/// thread at once.
+pub fn exit(code: u8) -> ! {
+    use std::io::Write;
+    // Nothing can be reported if the streams are gone: exit regardless.
+    let _ = std::io::stdout().flush();
+    let _ = std::io::stderr().flush();
+    exit_now(code)
+}
+
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[allow(unsafe_code)]
+fn exit_now(code: u8) -> ! {
+    // SAFETY: `_exit` takes no pointers and never returns; the process ends here.
+    unsafe { libc::_exit(code.into()) }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn exit_now(code: u8) -> ! {
+    std::process::exit(code.into())
+}
+
 /// The tasks named by `--task`: one task, or `all`.
 fn select_tasks(name: &str) -> anyhow::Result<Vec<Box<dyn dpl_tasks::Task>>> {
     if name == "all" {

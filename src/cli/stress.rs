@@ -286,7 +286,7 @@ fn run_stress(args: RunArgs) -> anyhow::Result<()> {
         ctrlc::set_handler(move || {
             if stop.swap(true, Ordering::SeqCst) {
                 // A second Ctrl-C: leave at once.
-                std::process::exit(130);
+                super::exit(130);
             }
             eprintln!(
                 "\nstopping: the running episodes finish, then the partial report is written"
@@ -323,7 +323,7 @@ fn run_stress(args: RunArgs) -> anyhow::Result<()> {
         }
     }
     if report.interrupted {
-        std::process::exit(130);
+        super::exit(130);
     }
     Ok(())
 }
