@@ -78,9 +78,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 ///
 /// Mesa's software drivers (llvmpipe, lavapipe) keep threads that outlive the renderer's
 /// devices. A normal exit runs the libraries' static destructors (LLVM's, libz3's) while
-/// those threads still run, and about 1 in 25 `dpl eval` processes on the 2-core machine
-/// then died with `free(): invalid pointer` or `corrupted size vs. prev_size in
-/// fastbins` (status 134) after writing all their results — a core dump showed the main
+/// those threads still run, and 3 of 73 `dpl eval` processes on the 2-core machine (0 of
+/// 100 with this exit; docs/simulation.md) died with `free(): invalid pointer` or
+/// `corrupted size vs. prev_size in fastbins` (status 134) after writing all their
+/// results — a core dump showed the main
 /// thread in `_dl_fini` and a thread freeing its malloc cache; a Slurm or Kubernetes job
 /// ending so counts as failed. Every file `dpl` writes is closed before its command
 /// returns, so all that is left to do is flush stdout and stderr; `_exit` then ends every
