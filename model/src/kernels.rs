@@ -233,14 +233,7 @@ impl Conv3x3 {
                     let x = &x[f * in_len..(f + 1) * in_len];
                     let y = &y[f * out_len..(f + 1) * out_len];
                     let dy = &dy[f * out_len..(f + 1) * out_len];
-                    match self.slope {
-                        Some(slope) => {
-                            for ((z, &g), &v) in dz.iter_mut().zip(dy).zip(y) {
-                                *z = if v > 0.0 { g } else { g * slope };
-                            }
-                        }
-                        None => dz.copy_from_slice(dy),
-                    }
+                    activation_grad(dy, y, self.slope, &mut dz);
                     add_plane_sums(&dz, oh * ow, &mut db);
                     match self.kind {
                         // dW[co, 9ci] += dZ[co, P] · im2col(x)ᵀ
@@ -325,6 +318,19 @@ impl Conv3x3 {
                 );
             }
         }
+    }
+}
+
+/// `dz` = `dy` through the activation: times `slope` where the output `y` ≤ 0 (leaky
+/// ReLU), `dy` itself without one.
+fn activation_grad(dy: &[f32], y: &[f32], slope: Option<f32>, dz: &mut [f32]) {
+    match slope {
+        Some(slope) => {
+            for ((z, &g), &v) in dz.iter_mut().zip(dy).zip(y) {
+                *z = if v > 0.0 { g } else { g * slope };
+            }
+        }
+        None => dz.copy_from_slice(dy),
     }
 }
 
