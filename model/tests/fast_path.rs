@@ -4,7 +4,7 @@
 
 use dpl_model::Kernels;
 use dpl_model::attention::{ConvStackConfig, ImageDecoderConfig};
-use dpl_model::burn::module::{Module, ModuleVisitor, Param};
+use dpl_model::burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use dpl_model::burn::prelude::*;
 use dpl_model::burn::tensor::Gradients;
 use dpl_model::data::NoiseConfig;
@@ -58,6 +58,81 @@ fn param_grads<M: Module>(m: &M, grads: &Gradients) -> Vec<Vec<f32>> {
     v.out
 }
 
+/// Replaces every parameter by a deterministic pattern in ±√(6 / fans) (biases ±0.1), so
+/// that a test's floats are the same in every run on a CPU family (burn's initialisers
+/// draw from an unseeded generator).
+struct Deterministic(usize);
+
+impl ModuleMapper for Deterministic {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        self.0 += 1;
+        let (id, tensor, mapper) = param.consume();
+        let dims = tensor.dims();
+        let bound = if D >= 2 {
+            let fans = (dims[0] + dims[1]) * dims[2..].iter().product::<usize>();
+            (6.0 / fans as f32).sqrt()
+        } else {
+            0.1
+        };
+        let n: usize = dims.iter().product();
+        let values: Vec<f32> = (0..n)
+            .map(|i| ((((i + 7 * self.0) * 2_654_435_761) % 1999) as f32 / 999.0 - 1.0) * bound)
+            .collect();
+        let tensor = Tensor::<1>::from_floats(values.as_slice(), &tensor.device())
+            .reshape(dims)
+            .set_require_grad(tensor.is_require_grad());
+        Param::from_mapped_value(id, tensor, mapper)
+    }
+}
+
+fn deterministic<M: Module>(m: M) -> M {
+    m.map(&mut Deterministic(0))
+}
+
+/// `|dp_fast − dp_ref|` allowed for each point coordinate of the decoder. The decoder's
+/// features enter only through `heatmap · features`, so for both paths
+/// `dp = Σᵢ dfᵢ · fᵢ · 2 (gᵢ − p) / s` over the point's map (`g` the pixel's grid
+/// coordinate, `s` the heatmap spread): the point gradient's difference is bounded by the
+/// features gradients' difference (checked on its own) carried through those weights,
+/// `Σᵢ |Δdfᵢ| · |fᵢ| · 2 |gᵢ − p| / s`, whatever the pattern of that difference. Where it
+/// cancels (a sum of thousands of signed terms, far pixels weighted most) a max-relative
+/// bound does not hold: a CI run on another machine, with burn's unseeded weights, saw the
+/// points' gradients 2.5e-3 of their largest apart while the features' passed at 1e-4 (a
+/// LeakyReLU input within rounding of zero taking the other slope on the other path would
+/// do that; here, 50 random weight sets gave 3.2e-6 at most). Twice the carried bound plus
+/// the forward's relative rounding is allowed (measured: the difference is 0.2 of the
+/// carried bound at most).
+fn point_grad_tolerance(
+    points: &[f32],
+    features: &[f32],
+    (df_fast, df_ref): (&[f32], &[f32]),
+    (side, spread): (usize, f32),
+    dp_scale: f32,
+) -> Vec<f32> {
+    let grid = |i: usize| i as f32 / (side - 1) as f32;
+    let plane = side * side;
+    points
+        .iter()
+        .enumerate()
+        .map(|(n, &p)| {
+            let (map, axis) = (n / 2, n % 2);
+            let carried: f32 = (0..plane)
+                .map(|q| {
+                    let i = map * plane + q;
+                    let g = if axis == 0 {
+                        grid(q % side)
+                    } else {
+                        grid(q / side)
+                    };
+                    (df_fast[i] - df_ref[i]).abs() * features[i].abs() * 2.0 * (g - p).abs()
+                        / spread
+                })
+                .sum();
+            2.0 * carried + FORWARD_TOL * dp_scale
+        })
+        .collect()
+}
+
 /// Forward: 1e-5 relative; gradients: 1e-4 relative (sums over thousands of pixels in a
 /// different order).
 const FORWARD_TOL: f32 = 1e-5;
@@ -66,7 +141,7 @@ const GRAD_TOL: f32 = 1e-4;
 #[test]
 fn encoder_matches_burn_layers_forward_and_backward() {
     let d = Device::flex().autodiff();
-    let mut stack = ConvStackConfig::new(8).init(&d);
+    let mut stack = deterministic(ConvStackConfig::new(8).init(&d));
     let x = input([3, 3, 64, 64], 1, &d);
     let r = input([3, 8, 58, 58], 2, &d).sub_scalar(0.5);
     let mut run = |k: Kernels| {
@@ -102,7 +177,8 @@ fn encoder_matches_burn_layers_forward_and_backward() {
 #[test]
 fn decoder_matches_burn_layers_forward_and_backward() {
     let d = Device::flex().autodiff();
-    let mut dec = ImageDecoderConfig::new(8).init(&d);
+    let config = ImageDecoderConfig::new(8);
+    let mut dec = deterministic(config.init(&d));
     let points = Tensor::<1>::from_floats(
         [
             0.1f32, 0.2, 0.5, 0.5, 0.9, 0.3, 0.4, 0.8, 0.6, 0.1, 0.2, 0.7, 0.3, 0.3, 0.8, 0.9,
@@ -132,15 +208,29 @@ fn decoder_matches_burn_layers_forward_and_backward() {
         rel_diff(&y_fast, &y_ref)
     );
     assert!(
-        rel_diff(&dp_fast, &dp_ref) < GRAD_TOL,
-        "points {}",
-        rel_diff(&dp_fast, &dp_ref)
-    );
-    assert!(
         rel_diff(&df_fast, &df_ref) < GRAD_TOL,
         "features {}",
         rel_diff(&df_fast, &df_ref)
     );
+    let dp_scale = dp_ref.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let tolerance = point_grad_tolerance(
+        &points
+            .clone()
+            .inner()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap(),
+        &vec4(features.clone().inner()),
+        (&df_fast, &df_ref),
+        (config.feature_size, config.heatmap_size as f32),
+        dp_scale,
+    );
+    for (n, ((a, b), t)) in dp_fast.iter().zip(&dp_ref).zip(&tolerance).enumerate() {
+        assert!(
+            (a - b).abs() <= *t,
+            "point coordinate {n}: {a} vs {b} (allowed {t})"
+        );
+    }
     assert_eq!(p_ref.len(), 6);
     for (i, (a, b)) in p_fast.iter().zip(&p_ref).enumerate() {
         assert!(
@@ -155,7 +245,7 @@ fn decoder_matches_burn_layers_forward_and_backward() {
 #[test]
 fn inference_matches_without_autodiff() {
     let d = Device::flex();
-    let mut stack = ConvStackConfig::new(4).init(&d);
+    let mut stack = deterministic(ConvStackConfig::new(4).init(&d));
     let x = input([2, 3, 32, 32], 5, &d);
     stack.set_kernels(Kernels::Reference);
     let a = vec4(stack.forward(x.clone()));
