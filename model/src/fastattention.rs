@@ -359,40 +359,8 @@ mod tests {
     use crate::attention::{InverseSpatialSoftmaxConfig, SpatialSoftmaxConfig};
     use crate::fastattention::fused_heatmap_features;
     use crate::fastconv::Kernels;
+    use crate::test_tensors::{close, tensor, vec};
     use burn::prelude::*;
-
-    fn tensor<const D: usize>(shape: [usize; D], seed: u32, d: &Device) -> Tensor<D> {
-        let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n)
-            .map(|i| {
-                let h = (i as u32).wrapping_mul(2_654_435_761).wrapping_add(seed) >> 8;
-                (h % 2000) as f32 / 1000.0 - 1.0
-            })
-            .collect();
-        Tensor::<1>::from_floats(v.as_slice(), d).reshape(shape)
-    }
-
-    fn vec<const D: usize>(t: Option<Tensor<D>>) -> Vec<f32> {
-        t.and_then(|t| t.into_data().try_to_vec::<f32>().ok())
-            .unwrap_or_default()
-    }
-
-    /// `|a − b| ≤ tol · max |b|` elementwise, and the same length (not empty).
-    fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
-        assert!(
-            !b.is_empty() && a.len() == b.len(),
-            "{what}: {} vs {}",
-            a.len(),
-            b.len()
-        );
-        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
-        for (i, (x, y)) in a.iter().zip(b).enumerate() {
-            assert!(
-                (x - y).abs() <= tol * scale,
-                "{what}[{i}]: {x} vs {y} (scale {scale})"
-            );
-        }
-    }
 
     /// The fused soft argmax against burn's composition, forward and gradient, at a soft
     /// temperature and at Table I's (where most pixels sit below the exponent's floor).

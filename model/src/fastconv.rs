@@ -51,7 +51,7 @@ impl std::fmt::Display for Kernels {
 }
 
 /// Whether the fast path can run a tensor: burn-flex (with or without autodiff), f32.
-pub fn fast_path_applies(x: &Tensor<4>) -> bool {
+pub fn fast_path_applies<const D: usize>(x: &Tensor<D>) -> bool {
     x.dtype() == DType::F32 && x.device().inner() == Device::flex()
 }
 

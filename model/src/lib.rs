@@ -22,6 +22,7 @@ pub mod checkpoint;
 pub mod data;
 pub mod fastattention;
 pub mod fastconv;
+pub mod fastlstm;
 pub mod kernels;
 pub mod loss;
 pub mod model;
@@ -30,6 +31,8 @@ pub mod policy;
 pub mod profile;
 pub mod recurrent;
 pub mod synthetic;
+#[cfg(test)]
+mod test_tensors;
 pub mod train;
 
 pub use checkpoint::{Checkpoint, CheckpointError, TaskMetadata};

@@ -241,8 +241,10 @@ pub fn at<const D: usize, const E: usize>(x: &Tensor<D>, t: usize) -> Tensor<E> 
 }
 
 impl DplModel {
-    /// Chooses the implementation of the image layers (encoders, soft argmax, decoder).
+    /// Chooses the implementation of the image layers (encoders, soft argmax, decoder)
+    /// and of the recurrent part's LSTM gates.
     pub fn set_kernels(&mut self, kernels: crate::fastconv::Kernels) {
+        self.recurrent.set_kernels(kernels);
         self.attention.set_kernels(kernels);
         self.softmax.set_kernels(kernels);
         self.features.set_kernels(kernels);

@@ -141,7 +141,7 @@ fn row(part: String, count: usize, (forward_ms, backward_ms): (f64, f64)) -> Pro
 fn image_layers(c: &ProfileConfig, device: &Device, rows: &mut Vec<ProfileRow>) {
     let (n, it, k, s) = (c.batch * c.steps, c.iterations, c.points, c.image_size);
     let fast =
-        c.kernels == Kernels::Fast && fast_path_applies(&Tensor::zeros([1, 1, 1, 1], device));
+        c.kernels == Kernels::Fast && fast_path_applies(&Tensor::<4>::zeros([1, 1, 1, 1], device));
     let path = if fast { "fast" } else { "reference" };
     let enc = [(3, 16, s), (16, 32, s - 2), (32, k, s - 4)];
     for (i, &(ci, co, side)) in enc.iter().enumerate() {

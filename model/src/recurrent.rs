@@ -11,6 +11,8 @@
 //! Modalities, in order: attention points (2K), commanded joints, measured joints, torques.
 
 use crate::attention::LEAKY_SLOPE;
+use crate::fastconv::{Kernels, fast_path_applies};
+use crate::fastlstm::fused_lstm_gates;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, sigmoid, tanh};
@@ -62,6 +64,8 @@ pub struct LstmCell {
     input: Linear,
     recurrent: Linear,
     hidden: usize,
+    #[module(skip)]
+    kernels: Kernels,
 }
 
 /// Configuration of [`LstmCell`].
@@ -82,6 +86,7 @@ impl LstmCellConfig {
                 .with_bias(false)
                 .init(device),
             hidden: self.d_hidden,
+            kernels: Kernels::default(),
         }
     }
 }
@@ -104,9 +109,25 @@ impl LstmCell {
         }
     }
 
+    /// Chooses the implementation: [`Kernels::Fast`] fuses the gates into one operation
+    /// on burn-flex ([`crate::fastlstm`]); the same results to float precision.
+    pub fn set_kernels(&mut self, kernels: Kernels) {
+        self.kernels = kernels;
+    }
+
+    /// The input projection's weight (for tests of its gradient).
+    #[cfg(test)]
+    pub(crate) fn input_weight(&self) -> Tensor<2> {
+        self.input.weight.val()
+    }
+
     /// One step.
     pub fn forward(&self, x: Tensor<2>, state: &CellState) -> CellState {
         let gates = self.input.forward(x) + self.recurrent.forward(state.h.clone()); // [b, 4h]
+        if self.kernels == Kernels::Fast && fast_path_applies(&gates) {
+            let (h, c) = fused_lstm_gates(gates, state.c.clone());
+            return CellState { h, c };
+        }
         let n = self.hidden;
         let i = sigmoid(gates.clone().narrow(1, 0, n));
         let f = sigmoid(gates.clone().narrow(1, n, n));
@@ -295,6 +316,13 @@ impl RecurrentPart {
                     .chain(std::iter::once(last.to_string()))
                     .collect()
             }
+        }
+    }
+
+    /// Chooses the implementation of the cells' gates ([`LstmCell::set_kernels`]).
+    pub fn set_kernels(&mut self, kernels: Kernels) {
+        for cell in &mut self.cells {
+            cell.set_kernels(kernels);
         }
     }
 
