@@ -48,6 +48,12 @@ pub struct EvalArgs {
     /// width after the hysteresis: open or closed).
     #[arg(long, value_enum, default_value_t = GripperInput::Predicted)]
     gripper_input: GripperInput,
+    /// Blend the first STEPS commands in from the measured pose: command k moves (k + 1) /
+    /// (STEPS + 1) of the way from the measured joints to the model's target (the 10 Hz
+    /// replay's too), so a first prediction far from the start pose is approached over
+    /// STEPS periods; 0: off (`dpl reproduce`'s profiles use 5).
+    #[arg(long, value_name = "STEPS", default_value_t = 0)]
+    blend_in: usize,
     /// Write the report as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -163,6 +169,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             alpha: args.alpha,
             interpolation: args.interpolation,
             gripper_input: args.gripper_input,
+            blend_in: args.blend_in,
             range_scale: 1.0,
             references: None,
             batching: batching(args.batch, args.sequential),

@@ -25,6 +25,10 @@ pub struct SelectArgs {
     /// Leave out snapshots of earlier epochs (model.ckpt is always a candidate).
     #[arg(long, default_value_t = 0)]
     from_epoch: usize,
+    /// Blend each trial's first STEPS commands in from the measured pose (as `dpl eval
+    /// --blend-in`; 0: off; `dpl reproduce`'s profiles use 5).
+    #[arg(long, value_name = "STEPS", default_value_t = 0)]
+    blend_in: usize,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -41,6 +45,7 @@ pub fn run(args: SelectArgs) -> anyhow::Result<()> {
             trials,
             seed: args.seed,
             from_epoch: args.from_epoch,
+            blend_in: args.blend_in,
             threads: args.threads,
         },
         |c| {

@@ -43,6 +43,9 @@ pub struct EvalOptions {
     pub interpolation: Interpolation,
     /// What the model observes as the gripper entry of its last command.
     pub gripper_input: GripperInput,
+    /// Blend the first this many commands in from the measured pose (models and the 10 Hz
+    /// replay alike; [`crate::closed_loop::interpolation::blend_in`]); 0: off.
+    pub blend_in: usize,
     /// Placements spread: 1 = the training square.
     pub range_scale: f64,
     /// How the trials are stepped: in lockstep batches (the default: all of them in one)
@@ -50,7 +53,7 @@ pub struct EvalOptions {
     pub batching: Batching,
     /// The scripted demonstrator's references computed beforehand ([`references`]), for
     /// evaluating several models at the same placements; computed here when absent or
-    /// made for other placements, control rate or interpolation.
+    /// made for other placements, control rate, interpolation or blend-in.
     pub references: Option<std::sync::Arc<References>>,
 }
 
@@ -66,6 +69,7 @@ impl Default for EvalOptions {
             alpha: 1.0,
             interpolation: Interpolation::default(),
             gripper_input: GripperInput::default(),
+            blend_in: 0,
             range_scale: 1.0,
             references: None,
             batching: Batching::default(),
@@ -182,6 +186,9 @@ pub struct EvalReport {
     pub interpolation: Interpolation,
     /// What the model observed as the gripper entry of its last command.
     pub gripper_input: GripperInput,
+    /// How many first commands were blended in from the measured pose (0: none).
+    #[serde(default)]
+    pub blend_in: usize,
     /// Every trial.
     pub trials: Vec<Trial>,
     /// Trials evaluated.
@@ -273,6 +280,7 @@ fn trials_on(
                 interpolation: options.interpolation,
                 gripper_input: options.gripper_input,
                 jerk_window: windows.get(i).copied().unwrap_or(0.0),
+                blend_in: options.blend_in,
                 ..RolloutOptions::default()
             },
         })
@@ -459,6 +467,7 @@ fn summarise(
         seed: options.seed,
         interpolation: options.interpolation,
         gripper_input: options.gripper_input,
+        blend_in: options.blend_in,
         trial_count: trials.len(),
         successes,
         success_rate: successes as f64 / trials.len() as f64,
@@ -559,6 +568,7 @@ struct ReferenceKey {
     range_scale: u64,
     control_dt: u64,
     interpolation: Interpolation,
+    blend_in: usize,
 }
 
 impl ReferenceKey {
@@ -569,6 +579,7 @@ impl ReferenceKey {
             range_scale: options.range_scale.to_bits(),
             control_dt: control_dt.to_bits(),
             interpolation: options.interpolation,
+            blend_in: options.blend_in,
         }
     }
 }
@@ -582,7 +593,7 @@ pub struct References {
 }
 
 /// Computes the references of [`evaluate`] with `options` (its task, trials, seed, spread,
-/// interpolation and threads) at `control_hz`, to pass in [`EvalOptions::references`].
+/// interpolation, blend-in and threads) at `control_hz`, to pass in [`EvalOptions::references`].
 pub fn references(
     task_name: &str,
     options: &EvalOptions,
@@ -642,7 +653,7 @@ fn reference_set(
                     i,
                     setup.seeds[i],
                     control_dt,
-                    options.interpolation,
+                    options,
                 )
             })
             .collect()
@@ -650,14 +661,15 @@ fn reference_set(
 }
 
 /// Runs the scripted demonstration at `placement` and replays its commands, sampled at
-/// the model rate, through the closed loop. `None` when the demonstrator itself fails.
+/// the model rate, through the closed loop with `options`' interpolation and blend-in.
+/// `None` when the demonstrator itself fails.
 fn demo_reference(
     task: &dyn Task,
     placement: &Placement,
     index: usize,
     seed: u64,
     control_dt: f64,
-    interpolation: Interpolation,
+    options: &EvalOptions,
 ) -> Option<DemoReference> {
     let (_, rec, _) = run_demo(task, placement, seed, DemoOptions::default()).ok()?;
     let p: Vec<[f64; 3]> = rec
@@ -677,8 +689,9 @@ fn demo_reference(
             &mut controller,
             None,
             RolloutOptions {
-                interpolation,
+                interpolation: options.interpolation,
                 jerk_window: duration,
+                blend_in: options.blend_in,
                 ..RolloutOptions::default()
             },
         )

@@ -73,9 +73,56 @@ impl Segment {
     }
 }
 
+/// The command sent at control step `step` (0-based) of an episode that blends its first
+/// `steps` commands in from the measured pose: each arm joint moves `(step + 1) / (steps +
+/// 1)` of the way from `measured` to the controller's `target`, so a first target far
+/// from the start pose is approached over `steps` periods instead of one; from step
+/// `steps` on (and with `steps` = 0) the target itself. The gripper entry (index 7) is
+/// never blended.
+///
+/// ```
+/// use dpl_testbed::closed_loop::interpolation::blend_in;
+/// let (target, measured) = ([0.4; 8], [0.0; 8]);
+/// assert_eq!(blend_in(target, &measured, 0, 3)[0], 0.1);
+/// assert_eq!(blend_in(target, &measured, 0, 3)[7], 0.4);
+/// assert_eq!(blend_in(target, &measured, 3, 3), target);
+/// assert_eq!(blend_in(target, &measured, 0, 0), target);
+/// ```
+pub fn blend_in(target: [f32; 8], measured: &[f32; 8], step: usize, steps: usize) -> [f32; 8] {
+    if step >= steps {
+        return target;
+    }
+    let w = (step + 1) as f32 / (steps + 1) as f32;
+    std::array::from_fn(|i| {
+        if i < 7 {
+            measured[i] + w * (target[i] - measured[i])
+        } else {
+            target[i]
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn blending_in_moves_each_step_its_share_of_the_way_then_stops() {
+        let (measured, target) = ([0.0, 1.0, -1.0, 0.5, 0.0, 0.0, 2.0, 0.04], [1.0; 8]);
+        for k in 0..5 {
+            let sent = blend_in(target, &measured, k, 4);
+            for i in 0..7 {
+                let share = (k + 1) as f32 / 5.0;
+                let expected = measured[i] + share * (target[i] - measured[i]);
+                assert!((sent[i] - expected).abs() < 1e-6, "step {k} joint {i}");
+            }
+            // The gripper follows the controller from the first step.
+            assert_eq!(sent[7], target[7]);
+        }
+        // The fifth step would be the whole way; past the blend the target is sent as is.
+        assert_eq!(blend_in(target, &measured, 4, 4), target);
+        assert_eq!(blend_in(target, &measured, 9, 4), target);
+    }
 
     const T: f64 = 0.1;
     const FREE: [(f64, f64); 7] = [(-10.0, 10.0); 7];

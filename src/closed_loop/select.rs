@@ -94,6 +94,7 @@ pub fn select(
         trials: options.trials,
         seed: options.seed,
         threads: options.threads,
+        blend_in: options.blend_in,
         ..EvalOptions::default()
     };
     let mut scored = Vec::with_capacity(found.len());

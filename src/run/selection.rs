@@ -17,6 +17,10 @@ pub struct SelectOptions {
     pub seed: u64,
     /// Snapshots of earlier epochs are not candidates (`model.ckpt` always is).
     pub from_epoch: usize,
+    /// Blend each trial's first this many commands in from the measured pose (as
+    /// `dpl eval --blend-in`; 0: off). Absent in selections made before it existed.
+    #[serde(default)]
+    pub blend_in: usize,
     /// Worker threads (default: all cores).
     #[serde(skip)]
     pub threads: Option<usize>,
@@ -28,6 +32,7 @@ impl Default for SelectOptions {
             trials: 8,
             seed: 500,
             from_epoch: 0,
+            blend_in: 0,
             threads: None,
         }
     }

@@ -5,7 +5,7 @@
 use super::trial::{GripperInput, RolloutOptions, Trial};
 use crate::Error;
 use crate::closed_loop::controller::{Control, Controller, Step};
-use crate::closed_loop::interpolation::Segment;
+use crate::closed_loop::interpolation::{Segment, blend_in};
 use crate::closed_loop::metrics::{attention_rate, jerk_sum, rms_jerk};
 use crate::scene::CameraKind;
 use crate::viz::frames::{attention_view, side_by_side};
@@ -297,10 +297,12 @@ impl<'t> Episode<'t> {
         step: Step,
         views: Views,
     ) -> Result<Option<Ending>, Error> {
-        let out = match step {
+        let mut out = match step {
             Step::Command(out) if out.commands.iter().all(|v| v.is_finite()) => out,
             _ => return Ok(Some(Some(FailureKind::NanOutput))),
         };
+        let k = self.record.joints.len();
+        out.commands = blend_in(out.commands, &observed.measured, k, self.options.blend_in);
         self.record_step(&observed.measured, &out);
         if let (Some(frame), Some(bird)) = (&views.task, views.birdseye)
             && self.options.frames

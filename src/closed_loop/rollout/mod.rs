@@ -142,13 +142,32 @@ mod tests {
         assert_eq!(back.error.as_deref(), Some("boom"));
     }
 
-    /// Holds the ready pose and predicts a gripper width inside the hysteresis band,
-    /// recording the gripper entry of every command it observes; non-finite after 4 steps.
-    struct BandGripper {
+    /// Sends the same command every step, recording the gripper entry of every command it
+    /// observes; non-finite after `limit` steps.
+    struct FixedCommand {
+        commands: [f32; 8],
+        limit: usize,
         observed: Vec<f32>,
     }
 
-    impl Controller for BandGripper {
+    impl FixedCommand {
+        /// The ready pose with `offset` added to joint 1, and the gripper width `width`.
+        fn ready(offset: f32, width: f32, limit: usize) -> Self {
+            let mut commands = [0.0f32; 8];
+            for (c, q) in commands.iter_mut().zip(panda::READY) {
+                *c = q as f32;
+            }
+            commands[0] += offset;
+            commands[7] = width;
+            Self {
+                commands,
+                limit,
+                observed: Vec::new(),
+            }
+        }
+    }
+
+    impl Controller for FixedCommand {
         fn reset(&mut self) {
             self.observed.clear();
         }
@@ -163,16 +182,11 @@ mod tests {
         }
         fn step(&mut self, observation: &RawObservation<'_>) -> Result<Step, Error> {
             self.observed.push(observation.commands[7]);
-            if self.observed.len() > 4 {
+            if self.observed.len() > self.limit {
                 return Ok(Step::NonFinite);
             }
-            let mut commands = [0.0f32; 8];
-            for (c, q) in commands.iter_mut().zip(panda::READY) {
-                *c = q as f32;
-            }
-            commands[7] = 0.05;
             Ok(Step::Command(Control {
-                commands,
+                commands: self.commands,
                 gripper: 0.5,
                 points_encoded: Vec::new(),
                 points_predicted: Vec::new(),
@@ -194,9 +208,8 @@ mod tests {
             (GripperInput::Predicted, 0.05f32),
             (GripperInput::Sent, 0.08),
         ] {
-            let mut controller = BandGripper {
-                observed: Vec::new(),
-            };
+            // A width inside the hysteresis band: the sent width stays open.
+            let mut controller = FixedCommand::ready(0.0, 0.05, 4);
             let options = RolloutOptions {
                 gripper_input: input,
                 ..RolloutOptions::default()
@@ -209,6 +222,41 @@ mod tests {
                 assert!((g - expected).abs() < 1e-6, "{input}: observed {g}");
             }
         }
+    }
+
+    const OFFSET: f32 = 0.3;
+
+    /// With `blend_in` the first commands sent (and recorded) approach a far target from
+    /// the start pose, and the arm moves less in the first period; without, the target is
+    /// sent at once.
+    #[test]
+    fn blending_in_approaches_a_far_first_target_over_its_steps() {
+        let task = dpl_tasks::task("drawer").unwrap();
+        let run = |blend_in| {
+            let mut controller = FixedCommand::ready(OFFSET, 0.08, 6);
+            let options = RolloutOptions {
+                blend_in,
+                ..RolloutOptions::default()
+            };
+            rollout(&*task, &placement(), 0, 7, &mut controller, None, options).unwrap()
+        };
+        let (plain, blended) = (run(0), run(4));
+        let target = panda::READY[0] as f32 + OFFSET;
+        let start = plain.joints[0][0];
+        assert!((start - panda::READY[0] as f32).abs() < 1e-4);
+        assert_eq!(plain.commands[0][0], target);
+        // A fifth of the way from the start pose at the first step, the whole way at the
+        // fifth, the controller's own command after it.
+        assert!((blended.commands[0][0] - (start + OFFSET / 5.0)).abs() < 1e-4);
+        assert_eq!(blended.commands[4][0], target);
+        assert_eq!(blended.commands[5][0], target);
+        let moved = |t: &Trial| (t.joints[1][0] - t.joints[0][0]).abs();
+        assert!(
+            moved(&blended) < 0.8 * moved(&plain),
+            "first period: {} rad blended against {} rad",
+            moved(&blended),
+            moved(&plain)
+        );
     }
 
     /// Records the other modality m it observes as `modality` while `inner` drives.

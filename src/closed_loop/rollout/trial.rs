@@ -26,6 +26,10 @@ pub struct RolloutOptions {
     /// reports (success, duration, progress, the paper's jerk sum, the recorded steps) is
     /// as of the success.
     pub jerk_window: f64,
+    /// Blend the first this many commands in from the measured pose
+    /// ([`crate::closed_loop::interpolation::blend_in`]); 0: every command as the
+    /// controller gives it.
+    pub blend_in: usize,
 }
 
 impl Default for RolloutOptions {
@@ -38,6 +42,7 @@ impl Default for RolloutOptions {
             interpolation: Interpolation::default(),
             gripper_input: GripperInput::default(),
             jerk_window: 0.0,
+            blend_in: 0,
         }
     }
 }

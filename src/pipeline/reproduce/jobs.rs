@@ -295,6 +295,7 @@ impl<'a> Pipeline<'a> {
             trials: s.select_trials,
             seed: Family::Selection.seed(run.seed),
             from_epoch: s.select_from,
+            blend_in: s.blend_in,
             threads: None,
         }
     }
@@ -399,6 +400,7 @@ impl<'a> Pipeline<'a> {
         let placements = EvalOptions {
             trials: settings.trials,
             seed: Family::Test.seed(seed),
+            blend_in: settings.blend_in,
             ..EvalOptions::default()
         };
         let shared = self.shared_references(run, &placements, ckpt.meta.task.control_hz)?;

@@ -11,9 +11,10 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "lowercase")]
 pub enum Profile {
     /// For a 2-core CPU machine: 32×32 images, 50 epochs, the checkpoint of epochs 35, 40,
-    /// 45 or 50 chosen by 8 closed-loop trials, 36 trials per task × model (about 8 minutes
-    /// per task and three models on a 2-core Xeon; docs/performance.md). Two settings differ from Table I / eipl because they matter in
-    /// so short a training (measured for (iii), drawer, 36 trials, training seeds 0 and 1):
+    /// 45 or 50 chosen by 8 closed-loop trials, 36 trials per task × model, each trial's first
+    /// [`BLEND_IN`] commands blended in from the measured pose (about 19 minutes for the
+    /// three tasks on a 2-core AMD EPYC; docs/performance.md). Two settings differ from
+    /// Table I / eipl because they matter in so short a training (measured for (iii), drawer, 36 trials, training seeds 0 and 1):
     /// a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs: 16 and 10
     /// successes against 11 and 0), and the learning rate decayed on a cosine instead of
     /// held (at 55 epochs: 15 and 33; held, seed 0: 5). The selection is there because the
@@ -33,6 +34,12 @@ pub enum Profile {
     /// checkpoint chosen by 1 trial), 2 trials — seconds, and numbers that mean nothing.
     Smoke,
 }
+
+/// How many first commands every profile blends in from the measured pose: chosen at
+/// development placements only (quick-trained (iii) on all three tasks: K = 3, 5 and 8
+/// tried at seed 0, 5 best, and 5 confirmed at seed 1000; docs/evaluation.md, "Input
+/// mixing α and the jerk").
+pub const BLEND_IN: usize = 5;
 
 /// The sizes of a profile.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -60,6 +67,12 @@ pub struct ProfileSettings {
     pub select_from: usize,
     /// Selection trials per candidate.
     pub select_trials: usize,
+    /// Blend each trial's first this many commands in from the measured pose, in the
+    /// selection's and the test's trials and the 10 Hz replay's alike (`dpl eval
+    /// --blend-in`); 0: off. Absent in directories begun before it existed, which read 0
+    /// and so are refused by a profile that blends.
+    #[serde(default)]
+    pub blend_in: usize,
     /// The version of the evaluation protocol (its placement-seed families).
     pub protocol: u32,
 }
@@ -80,6 +93,7 @@ impl Profile {
                 select_every: 5,
                 select_from: 35,
                 select_trials: 8,
+                blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
             },
             Self::Standard => ProfileSettings {
@@ -98,6 +112,7 @@ impl Profile {
                 select_every: 100,
                 select_from: 500,
                 select_trials: 12,
+                blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
             },
             Self::Smoke => ProfileSettings {
@@ -112,6 +127,7 @@ impl Profile {
                 select_every: 1,
                 select_from: 1,
                 select_trials: 1,
+                blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
             },
         }

@@ -318,6 +318,14 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         Family::Test.seed(0),
         Family::Selection.seed(0)
     );
+    if s.blend_in > 0 {
+        let _ = writeln!(
+            r,
+            "Every trial (the models', the selection's and the 10 Hz replay's) blends its first {} commands in from the measured pose: command k moves (k + 1) / {} of the way from the measured joints to the target, so a first prediction far from the start pose is not sent as one step (chosen at development placements; docs/evaluation.md).\n",
+            s.blend_in,
+            s.blend_in + 1
+        );
+    }
     if s.select_every > 0 {
         let _ = writeln!(
             r,
