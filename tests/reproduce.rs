@@ -15,14 +15,26 @@ mod common;
 
 const MODELS: [Variant; 2] = [Variant::Single, Variant::SensoryUnion];
 
-/// Runs the smoke pipeline into `out`; returns its progress lines.
+/// Runs the smoke pipeline into `out`, every job on a worker thread; returns its progress
+/// lines.
 fn run(out: &Path, train_jobs: usize) -> Vec<String> {
     run_tasks(out, train_jobs, &[], &MODELS)
 }
 
-/// Runs the smoke pipeline on `tasks` (none: the profile's) and `models` into `out`;
-/// returns its progress lines.
+/// Runs the smoke pipeline on `tasks` (none: the profile's) and `models` into `out`, every
+/// job on a worker thread; returns its progress lines.
 fn run_tasks(out: &Path, train_jobs: usize, tasks: &[&str], models: &[Variant]) -> Vec<String> {
+    run_with(out, train_jobs, tasks, models, None).unwrap()
+}
+
+/// Runs the smoke pipeline, the trainings as processes of `exe` where it is given.
+fn run_with(
+    out: &Path,
+    train_jobs: usize,
+    tasks: &[&str],
+    models: &[Variant],
+    exe: Option<&Path>,
+) -> Result<Vec<String>, dpl_testbed::Error> {
     let lines = Arc::new(Mutex::new(Vec::new()));
     let sink = Arc::clone(&lines);
     reproduce(&ReproduceOptions {
@@ -35,11 +47,11 @@ fn run_tasks(out: &Path, train_jobs: usize, tasks: &[&str], models: &[Variant]) 
         out: out.to_path_buf(),
         launcher: Launcher::Local {
             workers: train_jobs,
+            exe: exe.map(Path::to_path_buf),
         },
         log: Box::new(move |line: &str| sink.lock().unwrap().push(line.to_string())),
-    })
-    .unwrap();
-    lines.lock().unwrap().clone()
+    })?;
+    Ok(lines.lock().unwrap().clone())
 }
 
 fn checkpoint(out: &Path, model: &str) -> Vec<u8> {
@@ -60,10 +72,18 @@ fn reproduce_writes_the_report_resumes_and_trains_side_by_side_deterministically
     check_runs(&a);
     let (before, selections) = resume_reuses_every_stage(&a, &report);
     refuse_other_settings(&a);
-    // One training at a time gives the same bytes as two side by side (in the same
-    // directory: a checkpoint records its dataset's path).
+    // One training at a time, as a process of the dpl binary (its progress forwarded),
+    // gives the same bytes as two side by side on threads (in the same directory: a
+    // checkpoint records its dataset's path).
     std::fs::rename(&a, &b).unwrap();
-    run(&a, 1);
+    let exe = Path::new(env!("CARGO_BIN_EXE_dpl"));
+    let lines = run_with(&a, 1, &[], &MODELS, Some(exe)).unwrap();
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("[drawer (iii) seed 0] epoch 2/2")),
+        "{lines:?}"
+    );
     for ((model, bytes), chosen) in ["i", "iii"].iter().zip(&before).zip(&selections) {
         assert!(&checkpoint(&a, model) == bytes, "model ({model}) differs");
         assert!(
@@ -192,12 +212,14 @@ fn check_runs(a: &Path) {
     }
 }
 
-/// A second run finds every stage done and changes no checkpoint; returns the checkpoints
-/// and selections.
+/// A second run, with the trainings as processes of the dpl binary, finds every stage
+/// done (a finished training is found so without starting a process, and counted as
+/// reused) and changes no checkpoint; returns the checkpoints and selections.
 fn resume_reuses_every_stage(a: &Path, report: &str) -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
     let before: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| checkpoint(a, m)).collect();
     let selections: Vec<Vec<u8>> = ["i", "iii"].iter().map(|m| selection(a, m)).collect();
-    let again = run(a, 2);
+    let exe = Path::new(env!("CARGO_BIN_EXE_dpl"));
+    let again = run_with(a, 2, &[], &MODELS, Some(exe)).unwrap();
     assert!(again.iter().any(|l| l.contains("demos: done")), "{again:?}");
     for tag in ["(i)", "(iii)"] {
         for stage in ["train: done", "select: done", "eval: done"] {
@@ -241,7 +263,10 @@ fn refuse_other_settings(a: &Path) {
         demos: vec![],
         image_sizes: vec![],
         out: a.to_path_buf(),
-        launcher: Launcher::Local { workers: 1 },
+        launcher: Launcher::Local {
+            workers: 1,
+            exe: None,
+        },
         log: Box::new(|_: &str| {}),
     })
     .unwrap_err();
@@ -273,7 +298,10 @@ fn bad_choices_and_other_protocols_are_refused() {
             demos: vec![],
             image_sizes: vec![],
             out: out.to_path_buf(),
-            launcher: Launcher::Local { workers: 1 },
+            launcher: Launcher::Local {
+                workers: 1,
+                exe: None,
+            },
             log: Box::new(|_: &str| {}),
         })
         .unwrap_err()
@@ -314,7 +342,10 @@ fn bad_choices_and_other_protocols_are_refused() {
             demos,
             image_sizes: sizes,
             out: fresh.clone(),
-            launcher: Launcher::Local { workers: 1 },
+            launcher: Launcher::Local {
+                workers: 1,
+                exe: None,
+            },
             log: Box::new(|_: &str| {}),
         })
         .unwrap_err()
@@ -336,6 +367,29 @@ fn bad_choices_and_other_protocols_are_refused() {
     let message = attempt(&old, &["door"], &MODELS, 1);
     assert!(message.contains("protocol 1 → 2"), "{message}");
     assert!(before == common::files(&old), "the refusal changed files");
+}
+
+/// A training process that cannot start fails its job and the jobs waiting for it, with
+/// an error naming the job and the executable; the demonstrations before it are kept.
+#[test]
+fn a_training_process_that_cannot_start_fails_its_jobs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let exe = tmp.path().join("no-such-dpl");
+    let error = run_with(&out, 1, &[], &[Variant::Single], Some(&exe))
+        .unwrap_err()
+        .to_string();
+    for needle in [
+        "1 job(s) failed",
+        "train/0",
+        "no-such-dpl",
+        "cannot start",
+        "--job train/0",
+    ] {
+        assert!(error.contains(needle), "`{needle}` not in: {error}");
+    }
+    assert!(out.join("data/drawer/manifest.json").is_file());
+    assert!(!out.join("report.md").exists());
 }
 
 /// Two tasks in one invocation share the workers: the report has a column for each, and a
@@ -428,7 +482,10 @@ fn jobs_run_one_by_one_give_the_local_launchers_results() {
         demos: vec![6, 12],
         image_sizes: vec![],
         out: local.clone(),
-        launcher: Launcher::Local { workers: 2 },
+        launcher: Launcher::Local {
+            workers: 2,
+            exe: None,
+        },
         log: Box::new(|_: &str| {}),
     })
     .unwrap();

@@ -57,10 +57,11 @@ pub struct ReproduceArgs {
     #[arg(long, conflicts_with_all = ["tasks", "models", "seeds", "launcher", "demos", "image_size"])]
     job: Option<String>,
     /// Local workers, each with its own thread pool, each taking the ready job of the
-    /// earliest stage (3: a 32-px training keeps ~1.6 of two cores busy, so three train
-    /// side by side).
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..))]
-    train_jobs: u16,
+    /// earliest stage, each training a child process of this executable (default: the
+    /// cores, at most 3; on the 2-core EPYC-AVX2 two workers ran the quick profile in
+    /// 1,163 s and three in 1,365 s, docs/performance.md).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    train_jobs: Option<u16>,
     /// Slurm: an extra `sbatch` argument for every stage (repeat it: `--sbatch-arg=--partition=gpu`).
     #[arg(long = "sbatch-arg", allow_hyphen_values = true)]
     sbatch_args: Vec<String>,
@@ -142,7 +143,9 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     let profile = args.profile.unwrap_or(Profile::Quick);
     let launcher = match args.launcher {
         LauncherKind::Local => Launcher::Local {
-            workers: args.train_jobs.into(),
+            workers: args.train_jobs.map_or_else(default_workers, usize::from),
+            // The trainings run as processes of this executable (where it can be named).
+            exe: std::env::current_exe().ok(),
         },
         LauncherKind::Plan => Launcher::Plan,
         LauncherKind::Slurm => Launcher::Slurm(SlurmOptions {
@@ -166,4 +169,10 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     })?;
     println!("{summary}");
     Ok(())
+}
+
+/// The local launcher's workers when `--train-jobs` is not given: one per core, at most
+/// three (each has its own thread pool; more workers than cores only interleave them).
+fn default_workers() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(3))
 }

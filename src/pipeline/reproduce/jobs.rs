@@ -289,6 +289,15 @@ impl<'a> Pipeline<'a> {
         Ok(true)
     }
 
+    /// Whether `job` is a training whose run has all its epochs already (a launcher runs
+    /// it here, where finding it done is counted as reused, instead of starting a process).
+    pub(super) fn is_finished_training(&self, job: &Job) -> bool {
+        job.stage == Stage::Train && {
+            let run = &self.runs[job.index];
+            finished(&run.dir, run.settings.epochs)
+        }
+    }
+
     fn select_options(run: &Run) -> SelectOptions {
         let s = &run.settings;
         SelectOptions {

@@ -1,16 +1,27 @@
-//! The local launcher: the plan's jobs on a pool of workers in this process, each worker
-//! with its own thread pool (in one shared pool two trainings wait on each other's
-//! parallel sections: 10 s per epoch each on two cores, against 8 s with a pool apiece).
-//! A worker takes the ready job of the earliest stage — demonstrations, then trainings,
-//! then selections, then evaluations — so no core waits for one task's last evaluation
-//! while another task could train. A job that fails or panics ends only itself and the
-//! jobs that wait for it.
+//! The local launcher: the plan's jobs on a pool of workers, each worker with its own
+//! thread pool (in one shared pool two trainings wait on each other's parallel sections:
+//! 10 s per epoch each on two cores, against 8 s with a pool apiece). A worker takes the
+//! ready job of the earliest stage — demonstrations, then trainings, then selections,
+//! then evaluations — so no core waits for one task's last evaluation while another task
+//! could train. A job that fails or panics ends only itself and the jobs that wait for it.
+//!
+//! Given the `dpl` executable, a worker runs each training as a child process (`dpl
+//! reproduce --out DIR --job ID`, the training on the child's main thread, its output
+//! forwarded line by line to the log): glibc serves threads other than the main one from
+//! arenas that grow in 64 MB heaps, so a 64-px training's largest tensors (a batch's
+//! `[frames, 32, 60, 60]` activations, 74 MB) were mapped and unmapped at every step on a
+//! worker thread — two 64-px trainings side by side took 28 s an epoch each on
+//! EPYC-AVX2, 17 s as processes. The other jobs stay on the worker's thread, where an
+//! evaluation shares its task's demonstrator references with the task's other models.
 
 use super::jobs::Pipeline;
 use super::plan::{Job, Stage};
 use crate::Error;
 use crate::parallel::{catch_panic, thread_pool};
 use std::collections::HashMap;
+use std::io::{BufRead, BufReader, Read};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::sync::{Condvar, Mutex, MutexGuard, PoisonError};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,12 +84,13 @@ impl Board {
     }
 }
 
-/// Runs every job of the plan but the report on `workers` workers; returns the failed
-/// jobs' ids with their errors (jobs that waited for a failed one are not run and not
-/// listed: the report names them).
+/// Runs every job of the plan but the report on `workers` workers, the trainings as
+/// processes of `exe` where it is given; returns the failed jobs' ids with their errors
+/// (jobs that waited for a failed one are not run and not listed: the report names them).
 pub(super) fn run_local(
     pipeline: &Pipeline<'_>,
     workers: usize,
+    exe: Option<&Path>,
 ) -> Result<Vec<(String, Error)>, Error> {
     let jobs: Vec<&Job> = pipeline
         .plan
@@ -114,8 +126,15 @@ pub(super) fn run_local(
             scope.spawn(move || {
                 while let Some(i) = board.next(jobs, deps) {
                     let job = jobs[i];
-                    let result = catch_panic(|| pool.install(|| pipeline.run(job)))
-                        .unwrap_or_else(|_| Err(Error::Run(format!("{} panicked", job.id))));
+                    let result = match exe {
+                        Some(exe)
+                            if job.stage == Stage::Train && !pipeline.is_finished_training(job) =>
+                        {
+                            run_child(exe, pipeline, job)
+                        }
+                        _ => catch_panic(|| pool.install(|| pipeline.run(job)))
+                            .unwrap_or_else(|_| Err(Error::Run(format!("{} panicked", job.id)))),
+                    };
                     let state = match result {
                         Ok(()) => State::Done,
                         Err(e) => {
@@ -135,4 +154,48 @@ pub(super) fn run_local(
     Ok(failures
         .into_inner()
         .unwrap_or_else(PoisonError::into_inner))
+}
+
+/// Runs `job` as `exe reproduce --out DIR --job ID`, each line of its output (stdout and
+/// stderr) passed to the pipeline's log as it comes; an error names the exit status and
+/// the child's last line of stderr.
+fn run_child(exe: &Path, pipeline: &Pipeline<'_>, job: &Job) -> Result<(), Error> {
+    let failed = |what: String| Error::Run(format!("{} ({}): {what}", job.id, exe.display()));
+    let mut child = Command::new(exe)
+        .arg("reproduce")
+        .arg("--out")
+        .arg(&pipeline.out)
+        .arg("--job")
+        .arg(&job.id)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| failed(format!("cannot start: {e}")))?;
+    let (stdout, stderr) = (child.stdout.take(), child.stderr.take());
+    let last_error = std::thread::scope(|scope| {
+        let errors = scope.spawn(|| forward_lines(stderr, pipeline.log));
+        forward_lines(stdout, pipeline.log);
+        errors.join().unwrap_or_default()
+    });
+    let status = child.wait().map_err(|e| failed(format!("lost: {e}")))?;
+    if status.success() {
+        return Ok(());
+    }
+    Err(failed(match last_error {
+        Some(line) => format!("{status}: {line}"),
+        None => status.to_string(),
+    }))
+}
+
+/// Passes each line of `from` to `log`; returns the last non-empty one.
+fn forward_lines(from: Option<impl Read>, log: &(dyn Fn(&str) + Send + Sync)) -> Option<String> {
+    let mut last = None;
+    for line in BufReader::new(from?).lines().map_while(Result::ok) {
+        log(&line);
+        if !line.trim().is_empty() {
+            last = Some(line);
+        }
+    }
+    last
 }

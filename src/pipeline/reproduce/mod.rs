@@ -47,7 +47,7 @@ pub use profile::{Profile, ProfileSettings};
 pub use report::Cell;
 
 use crate::Error;
-use crate::parallel::{catch_panic, thread_pool};
+use crate::parallel::catch_panic;
 use crate::run::files::{create_dir, write_json};
 use dpl_model::Variant;
 use jobs::Pipeline;
@@ -57,13 +57,17 @@ use std::path::{Path, PathBuf};
 /// Where the plan's jobs run.
 #[derive(Debug, Clone)]
 pub enum Launcher {
-    /// On this process's workers (at least 1), each with its own thread pool, each taking
-    /// the job of the earliest stage that is ready. One 32-px training does not keep two
-    /// cores busy (its recurrent part is sequential), so trainings side by side finish
-    /// sooner than one after another.
+    /// On `workers` local workers (at least 1), each taking the job of the earliest stage
+    /// that is ready. One 32-px training does not keep two cores busy (its recurrent part
+    /// is sequential), so trainings side by side finish sooner than one after another.
     Local {
         /// Workers.
         workers: usize,
+        /// The `dpl` executable that runs each unfinished training as its own process
+        /// (`EXE reproduce --out DIR --job ID`; what `dpl reproduce` does, and why: the
+        /// `local` module); the other jobs, and every job where this is `None`, run on a
+        /// thread of this process in the worker's own pool. Same results either way.
+        exe: Option<PathBuf>,
     },
     /// Nowhere: `plan.json` is written for jobs started by hand or by another launcher
     /// (`dpl reproduce --out DIR --job ID`).
@@ -246,7 +250,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     claim_output(out, options.profile, &plan.settings)?;
     plan.write(out)?;
     match &options.launcher {
-        Launcher::Local { workers } => launch_local(&plan, options, *workers),
+        Launcher::Local { workers, exe } => launch_local(&plan, options, *workers, exe.as_deref()),
         Launcher::Plan => Ok(format!(
             "plan of {} jobs in {} ({}); run each with `dpl reproduce --out {} --job ID`",
             plan.jobs.len(),
@@ -259,11 +263,17 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     }
 }
 
-/// Runs the plan on this process's workers, then writes the report.
-fn launch_local(plan: &Plan, options: &ReproduceOptions, workers: usize) -> Result<String, Error> {
+/// Runs the plan on local workers (jobs as processes of `exe`, or on threads), then writes
+/// the report.
+fn launch_local(
+    plan: &Plan,
+    options: &ReproduceOptions,
+    workers: usize,
+    exe: Option<&Path>,
+) -> Result<String, Error> {
     let started = std::time::Instant::now();
     let pipeline = Pipeline::new(plan, &options.out, options.log.as_ref());
-    let failures = local::run_local(&pipeline, workers)?;
+    let failures = local::run_local(&pipeline, workers, exe)?;
     if !failures.is_empty() {
         let out = options.out.display();
         let listed: Vec<String> = failures
@@ -320,9 +330,11 @@ pub fn run_job(
     claim_output(out, plan.profile, &plan.settings)?;
     let job = plan.job(id)?;
     let pipeline = Pipeline::new(&plan, out, log);
-    let pool = thread_pool(None)?;
     let started = std::time::Instant::now();
-    catch_panic(|| pool.install(|| pipeline.run(job)))
+    // On the calling thread, not in a pool's: glibc serves other threads from arenas of
+    // 64 MB heaps, so a 64-px training's larger tensors were mapped and unmapped at every
+    // step there (docs/performance.md); the job's parallel loops use rayon's global pool.
+    catch_panic(|| pipeline.run(job))
         .unwrap_or_else(|_| Err(Error::Run(format!("{id} panicked"))))?;
     Ok(format!(
         "{id} ({}) done ({:.0} s)",
