@@ -114,6 +114,62 @@ fn rendering_is_deterministic() {
     assert_eq!(r.render(&world, &cam).unwrap().as_raw(), a.as_raw());
 }
 
+/// Renderers built on several threads at once (as `dpl reproduce`'s workers build one per
+/// job), each rendering at two sizes in turn, give the frames a renderer alone gives.
+#[test]
+fn renderers_built_on_threads_at_once_render_the_same_frames() {
+    let cam = Camera::new(
+        [1.2, 0.4, 0.7],
+        [0.35, 0.0, 0.05],
+        [0.0, 0.0, 1.0],
+        45.0,
+        64,
+        64,
+    );
+    let scene = || {
+        let mut world = cube_world([0.4, 0.0, 0.1], 0.05);
+        TableBuilder::new().build(&mut world);
+        world
+    };
+    let sizes = [(64, 64), (32, 32), (64, 64)];
+    let world = scene();
+    let mut alone = renderer();
+    let expected: Vec<Vec<u8>> = sizes
+        .iter()
+        .map(|&(w, h)| {
+            alone
+                .render(&world, &cam.with_size(w, h))
+                .unwrap()
+                .as_raw()
+                .to_vec()
+        })
+        .collect();
+    let start = std::sync::Barrier::new(4);
+    std::thread::scope(|s| {
+        let threads: Vec<_> = (0..4)
+            .map(|_| {
+                s.spawn(|| {
+                    let world = scene();
+                    start.wait();
+                    let mut r = renderer();
+                    sizes
+                        .iter()
+                        .map(|&(w, h)| {
+                            r.render(&world, &cam.with_size(w, h))
+                                .unwrap()
+                                .as_raw()
+                                .to_vec()
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for t in threads {
+            assert!(t.join().unwrap() == expected, "a thread's frames differ");
+        }
+    });
+}
+
 /// Asserts two frames are byte for byte the same, naming how many bytes differ.
 fn same(a: &Frame, b: &Frame, what: &str) {
     assert_eq!((a.width(), a.height()), (b.width(), b.height()), "{what}");
