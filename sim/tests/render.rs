@@ -86,10 +86,8 @@ fn cube_appears_at_the_projected_pixel() {
     }
 }
 
-/// Rendering the same state twice gives identical bytes; the renderer is reused.
-#[test]
-fn rendering_is_deterministic() {
-    let mut r = renderer();
+/// A red cube on a table and a 64×64 camera looking at it.
+fn cube_on_table() -> (World, Camera) {
     let mut world = cube_world([0.4, 0.0, 0.1], 0.05);
     TableBuilder::new().build(&mut world);
     let cam = Camera::new(
@@ -100,6 +98,14 @@ fn rendering_is_deterministic() {
         64,
         64,
     );
+    (world, cam)
+}
+
+/// Rendering the same state twice gives identical bytes; the renderer is reused.
+#[test]
+fn rendering_is_deterministic() {
+    let mut r = renderer();
+    let (world, cam) = cube_on_table();
     let a = r.render(&world, &cam).unwrap();
     let b = r.render(&world, &cam).unwrap();
     assert_eq!(a.as_raw(), b.as_raw());
@@ -118,21 +124,8 @@ fn rendering_is_deterministic() {
 /// job), each rendering at two sizes in turn, give the frames a renderer alone gives.
 #[test]
 fn renderers_built_on_threads_at_once_render_the_same_frames() {
-    let cam = Camera::new(
-        [1.2, 0.4, 0.7],
-        [0.35, 0.0, 0.05],
-        [0.0, 0.0, 1.0],
-        45.0,
-        64,
-        64,
-    );
-    let scene = || {
-        let mut world = cube_world([0.4, 0.0, 0.1], 0.05);
-        TableBuilder::new().build(&mut world);
-        world
-    };
+    let (world, cam) = cube_on_table();
     let sizes = [(64, 64), (32, 32), (64, 64)];
-    let world = scene();
     let mut alone = renderer();
     let expected: Vec<Vec<u8>> = sizes
         .iter()
@@ -149,7 +142,7 @@ fn renderers_built_on_threads_at_once_render_the_same_frames() {
         let threads: Vec<_> = (0..4)
             .map(|_| {
                 s.spawn(|| {
-                    let world = scene();
+                    let (world, _) = cube_on_table();
                     start.wait();
                     let mut r = renderer();
                     sizes
