@@ -54,6 +54,13 @@ pub struct EvalArgs {
     /// STEPS periods; 0: off (`dpl reproduce`'s profiles use 5).
     #[arg(long, value_name = "STEPS", default_value_t = 0)]
     blend_in: usize,
+    /// Hold the first STEPS commands at the start pose (the joints measured at the first
+    /// step) before the blend-in, the 10 Hz replay's too: the model steps on while the arm
+    /// stays still, so its recurrent state settles before its first target is sent; 0: off
+    /// (the profiles' setting: at development placements it lowered the drawer's and the
+    /// door's RMS jerk and raised picking's; docs/evaluation.md).
+    #[arg(long, value_name = "STEPS", default_value_t = 0)]
+    hold: usize,
     /// Write the report as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -170,6 +177,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             interpolation: args.interpolation,
             gripper_input: args.gripper_input,
             blend_in: args.blend_in,
+            hold: args.hold,
             range_scale: 1.0,
             references: None,
             batching: batching(args.batch, args.sequential),

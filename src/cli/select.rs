@@ -29,6 +29,10 @@ pub struct SelectArgs {
     /// --blend-in`; 0: off; `dpl reproduce`'s profiles use 5).
     #[arg(long, value_name = "STEPS", default_value_t = 0)]
     blend_in: usize,
+    /// Hold each trial's first STEPS commands at the start pose before the blend-in (as
+    /// `dpl eval --hold`; 0: off).
+    #[arg(long, value_name = "STEPS", default_value_t = 0)]
+    hold: usize,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -46,6 +50,7 @@ pub fn run(args: SelectArgs) -> anyhow::Result<()> {
             seed: args.seed,
             from_epoch: args.from_epoch,
             blend_in: args.blend_in,
+            hold: args.hold,
             threads: args.threads,
         },
         |c| {

@@ -46,6 +46,10 @@ pub struct EvalOptions {
     /// Blend the first this many commands in from the measured pose (models and the 10 Hz
     /// replay alike; [`crate::closed_loop::interpolation::blend_in`]); 0: off.
     pub blend_in: usize,
+    /// Hold the first this many commands at the start pose before the blend-in (models
+    /// and the 10 Hz replay alike; [`crate::closed_loop::interpolation::start_command`]);
+    /// 0: off.
+    pub hold: usize,
     /// Placements spread: 1 = the training square.
     pub range_scale: f64,
     /// How the trials are stepped: in lockstep batches (the default: all of them in one)
@@ -70,6 +74,7 @@ impl Default for EvalOptions {
             interpolation: Interpolation::default(),
             gripper_input: GripperInput::default(),
             blend_in: 0,
+            hold: 0,
             range_scale: 1.0,
             references: None,
             batching: Batching::default(),
@@ -189,6 +194,9 @@ pub struct EvalReport {
     /// How many first commands were blended in from the measured pose (0: none).
     #[serde(default)]
     pub blend_in: usize,
+    /// How many first commands were held at the start pose (0: none).
+    #[serde(default)]
+    pub hold: usize,
     /// Every trial.
     pub trials: Vec<Trial>,
     /// Trials evaluated.
@@ -281,6 +289,7 @@ fn trials_on(
                 gripper_input: options.gripper_input,
                 jerk_window: windows.get(i).copied().unwrap_or(0.0),
                 blend_in: options.blend_in,
+                hold: options.hold,
                 ..RolloutOptions::default()
             },
         })
@@ -468,6 +477,7 @@ fn summarise(
         interpolation: options.interpolation,
         gripper_input: options.gripper_input,
         blend_in: options.blend_in,
+        hold: options.hold,
         trial_count: trials.len(),
         successes,
         success_rate: successes as f64 / trials.len() as f64,
@@ -569,6 +579,7 @@ struct ReferenceKey {
     control_dt: u64,
     interpolation: Interpolation,
     blend_in: usize,
+    hold: usize,
 }
 
 impl ReferenceKey {
@@ -580,6 +591,7 @@ impl ReferenceKey {
             control_dt: control_dt.to_bits(),
             interpolation: options.interpolation,
             blend_in: options.blend_in,
+            hold: options.hold,
         }
     }
 }
@@ -692,6 +704,7 @@ fn demo_reference(
                 interpolation: options.interpolation,
                 jerk_window: duration,
                 blend_in: options.blend_in,
+                hold: options.hold,
                 ..RolloutOptions::default()
             },
         )

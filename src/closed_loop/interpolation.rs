@@ -73,6 +73,35 @@ impl Segment {
     }
 }
 
+/// The command sent at control step `step` (0-based) of an episode that holds its first
+/// `hold` commands at `start` (the arm joints measured at the first step) and then blends
+/// the next `blend` in from the `measured` pose ([`blend_in`], counted from the first step
+/// after the hold): while the arm is held, the controller keeps observing a still scene,
+/// so a recurrent model's state settles before its first target is sent. The gripper
+/// entry (index 7) is the controller's throughout.
+///
+/// ```
+/// use dpl_testbed::closed_loop::interpolation::start_command;
+/// let (target, measured, start) = ([0.4; 8], [0.0; 8], [0.01; 7]);
+/// assert_eq!(start_command(target, &measured, &start, 0, 2, 3)[0], 0.01);
+/// assert_eq!(start_command(target, &measured, &start, 1, 2, 3)[7], 0.4);
+/// assert_eq!(start_command(target, &measured, &start, 2, 2, 3)[0], 0.1);
+/// assert_eq!(start_command(target, &measured, &start, 5, 2, 3), target);
+/// ```
+pub fn start_command(
+    target: [f32; 8],
+    measured: &[f32; 8],
+    start: &[f32; 7],
+    step: usize,
+    hold: usize,
+    blend: usize,
+) -> [f32; 8] {
+    match step.checked_sub(hold) {
+        Some(after) => blend_in(target, measured, after, blend),
+        None => std::array::from_fn(|i| if i < 7 { start[i] } else { target[i] }),
+    }
+}
+
 /// The command sent at control step `step` (0-based) of an episode that blends its first
 /// `steps` commands in from the measured pose: each arm joint moves `(step + 1) / (steps +
 /// 1)` of the way from `measured` to the controller's `target`, so a first target far

@@ -95,6 +95,7 @@ pub fn select(
         seed: options.seed,
         threads: options.threads,
         blend_in: options.blend_in,
+        hold: options.hold,
         ..EvalOptions::default()
     };
     let mut scored = Vec::with_capacity(found.len());

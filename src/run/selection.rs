@@ -21,6 +21,10 @@ pub struct SelectOptions {
     /// `dpl eval --blend-in`; 0: off). Absent in selections made before it existed.
     #[serde(default)]
     pub blend_in: usize,
+    /// Hold each trial's first this many commands at the start pose before the blend-in
+    /// (as `dpl eval --hold`; 0: off). Absent in selections made before it existed.
+    #[serde(default)]
+    pub hold: usize,
     /// Worker threads (default: all cores).
     #[serde(skip)]
     pub threads: Option<usize>,
@@ -33,6 +37,7 @@ impl Default for SelectOptions {
             seed: 500,
             from_epoch: 0,
             blend_in: 0,
+            hold: 0,
             threads: None,
         }
     }

@@ -5,7 +5,7 @@
 use super::trial::{GripperInput, RolloutOptions, Trial};
 use crate::Error;
 use crate::closed_loop::controller::{Control, Controller, Step};
-use crate::closed_loop::interpolation::{Segment, blend_in};
+use crate::closed_loop::interpolation::{Segment, start_command};
 use crate::closed_loop::metrics::{attention_rate, jerk_sum, rms_jerk};
 use crate::scene::CameraKind;
 use crate::viz::frames::{attention_view, side_by_side};
@@ -302,7 +302,10 @@ impl<'t> Episode<'t> {
             _ => return Ok(Some(Some(FailureKind::NanOutput))),
         };
         let k = self.record.joints.len();
-        out.commands = blend_in(out.commands, &observed.measured, k, self.options.blend_in);
+        let (hold, blend) = (self.options.hold, self.options.blend_in);
+        let first: [f32; 7] = std::array::from_fn(|i| observed.measured[i]);
+        let start = self.record.joints.first().unwrap_or(&first);
+        out.commands = start_command(out.commands, &observed.measured, start, k, hold, blend);
         self.record_step(&observed.measured, &out);
         if let (Some(frame), Some(bird)) = (&views.task, views.birdseye)
             && self.options.frames

@@ -259,6 +259,42 @@ mod tests {
         );
     }
 
+    /// With `hold` the first commands sent are the pose measured at the first step — the
+    /// arm moves as under a controller that commands its start pose, while the controller
+    /// keeps stepping — and the blend-in starts after them, from the pose measured then.
+    #[test]
+    fn holding_keeps_the_start_pose_then_blends_in() {
+        let task = dpl_tasks::task("drawer").unwrap();
+        let run = |offset, hold, blend_in| {
+            let mut controller = FixedCommand::ready(offset, 0.08, 8);
+            let options = RolloutOptions {
+                hold,
+                blend_in,
+                ..RolloutOptions::default()
+            };
+            let trial = rollout(&*task, &placement(), 0, 7, &mut controller, None, options);
+            (trial.unwrap(), controller.observed.len())
+        };
+        let ((held, asked), (still, _)) = (run(OFFSET, 3, 4), run(0.0, 0, 0));
+        // The controller was asked at every step, the held ones included.
+        assert_eq!(asked, 9);
+        let start = held.joints[0];
+        for k in 0..3 {
+            assert_eq!(held.commands[k][..7], start, "held command {k}");
+            assert_eq!(held.commands[k][7], 0.08, "the gripper is the controller's");
+            let apart = (0..7).map(|i| (held.joints[k + 1][i] - still.joints[k + 1][i]).abs());
+            let apart = apart.fold(0.0, f32::max);
+            assert!(
+                apart < 1e-4,
+                "held arm {apart} rad from a still one after step {k}"
+            );
+        }
+        // The blend-in's first step: a fifth of the way from the pose measured then.
+        let (now, target) = (held.joints[3][0], panda::READY[0] as f32 + OFFSET);
+        assert!((held.commands[3][0] - (now + (target - now) / 5.0)).abs() < 1e-4);
+        assert_eq!(held.commands[7][0], target);
+    }
+
     /// Records the other modality m it observes as `modality` while `inner` drives.
     struct Sensing {
         inner: CommandReplay,

@@ -30,6 +30,9 @@ pub struct RolloutOptions {
     /// ([`crate::closed_loop::interpolation::blend_in`]); 0: every command as the
     /// controller gives it.
     pub blend_in: usize,
+    /// Hold the first this many commands at the measured pose, the controller stepping on
+    /// (before the blend-in; [`crate::closed_loop::interpolation::start_command`]); 0: none.
+    pub hold: usize,
 }
 
 impl Default for RolloutOptions {
@@ -43,6 +46,7 @@ impl Default for RolloutOptions {
             gripper_input: GripperInput::default(),
             jerk_window: 0.0,
             blend_in: 0,
+            hold: 0,
         }
     }
 }

@@ -305,6 +305,8 @@ impl<'a> Pipeline<'a> {
             seed: Family::Selection.seed(run.seed),
             from_epoch: s.select_from,
             blend_in: s.blend_in,
+            // No profile holds (`dpl eval --hold`, docs/evaluation.md).
+            hold: 0,
             threads: None,
         }
     }
