@@ -163,6 +163,48 @@ fn renderers_built_on_threads_at_once_render_the_same_frames() {
     });
 }
 
+/// Renderers built, used and dropped on two threads, one after another, while a third
+/// renders without pause (as a worker's demonstrations end beside another's): every frame
+/// of every renderer is the frame a renderer alone gives.
+#[test]
+fn renderers_dropped_while_another_renders_change_none_of_its_frames() {
+    let (world, cam) = cube_on_table();
+    let expected = renderer().render(&world, &cam).unwrap().as_raw().to_vec();
+    let churned = std::sync::atomic::AtomicBool::new(false);
+    let same_as_alone = |r: &mut Renderer, world: &World| {
+        r.render(world, &cam).unwrap().as_raw() == expected.as_slice()
+    };
+    std::thread::scope(|s| {
+        let steady = s.spawn(|| {
+            let (world, _) = cube_on_table();
+            let mut r = renderer();
+            let mut frames = 0;
+            while !churned.load(std::sync::atomic::Ordering::Acquire) || frames == 0 {
+                assert!(same_as_alone(&mut r, &world), "frame {frames} differs");
+                frames += 1;
+            }
+        });
+        let churn: Vec<_> = (0..2)
+            .map(|_| {
+                s.spawn(|| {
+                    let (world, _) = cube_on_table();
+                    for round in 0..4 {
+                        let mut r = renderer();
+                        for _ in 0..3 {
+                            assert!(same_as_alone(&mut r, &world), "round {round} differs");
+                        }
+                    }
+                })
+            })
+            .collect();
+        for t in churn {
+            t.join().unwrap();
+        }
+        churned.store(true, std::sync::atomic::Ordering::Release);
+        steady.join().unwrap();
+    });
+}
+
 /// Asserts two frames are byte for byte the same, naming how many bytes differ.
 fn same(a: &Frame, b: &Frame, what: &str) {
     assert_eq!((a.width(), a.height()), (b.width(), b.height()), "{what}");
