@@ -57,8 +57,7 @@ pub struct EvalArgs {
     /// Hold the first STEPS commands at the start pose (the joints measured at the first
     /// step) before the blend-in, the 10 Hz replay's too: the model steps on while the arm
     /// stays still, so its recurrent state settles before its first target is sent; 0: off
-    /// (the profiles' setting: at development placements it lowered the drawer's and the
-    /// door's RMS jerk and raised picking's; docs/evaluation.md).
+    /// (the profiles' setting; measured at development placements in docs/evaluation.md).
     #[arg(long, value_name = "STEPS", default_value_t = 0)]
     hold: usize,
     /// Write the report as JSON here.
