@@ -303,9 +303,10 @@ impl<'t> Episode<'t> {
         };
         let k = self.record.joints.len();
         let (hold, blend) = (self.options.hold, self.options.blend_in);
-        let first: [f32; 7] = std::array::from_fn(|i| observed.measured[i]);
-        let start = self.record.joints.first().unwrap_or(&first);
-        out.commands = start_command(out.commands, &observed.measured, start, k, hold, blend);
+        // The start pose: the arm joints measured at the first step (this one, at k = 0).
+        let start = (self.record.joints.first().copied())
+            .unwrap_or_else(|| std::array::from_fn(|i| observed.measured[i]));
+        out.commands = start_command(out.commands, &observed.measured, &start, k, hold, blend);
         self.record_step(&observed.measured, &out);
         if let (Some(frame), Some(bird)) = (&views.task, views.birdseye)
             && self.options.frames

@@ -30,7 +30,7 @@ pub struct RolloutOptions {
     /// ([`crate::closed_loop::interpolation::blend_in`]); 0: every command as the
     /// controller gives it.
     pub blend_in: usize,
-    /// Hold the first this many commands at the measured pose, the controller stepping on
+    /// Hold the first this many commands at the start pose, the controller stepping on
     /// (before the blend-in; [`crate::closed_loop::interpolation::start_command`]); 0: none.
     pub hold: usize,
 }
