@@ -28,6 +28,7 @@ use rapier3d::glamx::glam::camera::rh::{proj::directx::orthographic, view::look_
 use rapier3d::glamx::{Mat4, Vec3};
 use rapier3d::prelude::{Pose, SharedShape};
 use std::collections::HashMap;
+use std::sync::{Mutex, PoisonError};
 use targets::{GlobalBindings, Targets};
 use thiserror::Error;
 
@@ -273,6 +274,18 @@ impl std::fmt::Debug for Renderer {
     }
 }
 
+/// Held while a renderer is built; `true` once the process's first frame is drawn.
+///
+/// Mesa's software drivers (lavapipe, llvmpipe) compile shaders with LLVM, whose one-time
+/// set-up in a process has been reported to corrupt the heap when two threads compile at
+/// once (llvm/llvm-project#105547, in lavapipe). The pipeline has aborted once with glibc's
+/// `malloc(): unsorted double linked list corrupted` while two tasks' demonstrations built
+/// their renderers on two threads (docs/evaluation.md). Building renderers in turn, and
+/// drawing the process's first frame on one thread before any other renderer exists, keeps
+/// that set-up on one thread: a precaution against the reported race, not a fix of a
+/// reproduced bug.
+static FIRST_FRAME: Mutex<bool> = Mutex::new(false);
+
 fn draw_batches(pass: &mut wgpu::RenderPass<'_>, geometry: &Geometry, objects: &wgpu::BindGroup) {
     pass.set_vertex_buffer(0, geometry.vertices.slice(..));
     for (k, range) in geometry.batches.iter().enumerate() {
@@ -286,8 +299,32 @@ fn draw_batches(pass: &mut wgpu::RenderPass<'_>, geometry: &Geometry, objects: &
 
 impl Renderer {
     /// Picks an adapter (a real GPU first, then software; `WGPU_BACKEND` restricts the
-    /// backends) and builds the pipelines.
+    /// backends) and builds the pipelines. Renderers are built one at a time in a process,
+    /// and before the first one a throwaway renderer draws one small frame alone (see
+    /// [`FIRST_FRAME`]); neither changes any frame a renderer gives.
     pub fn new(config: RendererConfig) -> Result<Self, RenderError> {
+        let mut drawn = FIRST_FRAME.lock().unwrap_or_else(PoisonError::into_inner);
+        if !*drawn {
+            Self::build(config)?.draw_one_frame()?;
+            *drawn = true;
+        }
+        Self::build(config)
+    }
+
+    /// One small frame of a cube: the driver's first shader compilations of the process.
+    fn draw_one_frame(mut self) -> Result<(), RenderError> {
+        let Ok(mut world) = crate::WorldBuilder::new().build() else {
+            return Ok(());
+        };
+        crate::scene::BoxBuilder::cube(0.1, 0.1)
+            .position([0.0, 0.0, 0.05])
+            .build(&mut world);
+        let camera = Camera::new([0.6, 0.2, 0.5], [0.0; 3], [0.0, 0.0, 1.0], 45.0, 8, 8);
+        self.render(&world, &camera).map(|_| ())
+    }
+
+    /// [`Self::new`] without the lock.
+    fn build(config: RendererConfig) -> Result<Self, RenderError> {
         let adapter = setup::pick_adapter()?;
         let (summary, device, queue) = setup::open_device(&adapter)?;
         let msaa = if config.msaa >= 4 { 4 } else { 1 };
