@@ -300,8 +300,10 @@ fn draw_batches(pass: &mut wgpu::RenderPass<'_>, geometry: &Geometry, objects: &
 impl Renderer {
     /// Picks an adapter (a real GPU first, then software; `WGPU_BACKEND` restricts the
     /// backends) and builds the pipelines. Renderers are built one at a time in a process,
-    /// and before the first one a throwaway renderer draws one small frame alone (see
-    /// [`FIRST_FRAME`]); neither changes any frame a renderer gives.
+    /// and before the first one a throwaway renderer draws one small frame alone: Mesa's
+    /// software drivers set LLVM up at their first shader compilation, which has been
+    /// reported to race between threads (llvm/llvm-project#105547). Neither changes any
+    /// frame a renderer gives.
     pub fn new(config: RendererConfig) -> Result<Self, RenderError> {
         let mut drawn = FIRST_FRAME.lock().unwrap_or_else(PoisonError::into_inner);
         if !*drawn {
