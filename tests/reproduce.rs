@@ -7,6 +7,7 @@
 #![allow(clippy::unwrap_used)]
 
 use dpl_model::Variant;
+use dpl_testbed::pipeline::reproduce::protocol::Family;
 use dpl_testbed::pipeline::reproduce::{Launcher, Profile, ReproduceOptions, reproduce};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
@@ -44,6 +45,8 @@ fn run_with(
         seeds: 1,
         demos: vec![],
         image_sizes: vec![],
+        changes: vec![],
+        placements: Family::Test,
         out: out.to_path_buf(),
         launcher: Launcher::Local {
             workers: train_jobs,
@@ -251,23 +254,34 @@ fn resume_reuses_every_stage(a: &Path, report: &str) -> (Vec<Vec<u8>>, Vec<Vec<u
     (before, selections)
 }
 
+/// The smoke profile's pipeline into `out`: every model, one seed, no sweep or change, the
+/// test placements, one worker on this process's threads, no progress lines.
+fn smoke_options(out: &Path) -> ReproduceOptions {
+    ReproduceOptions {
+        profile: Profile::Smoke,
+        tasks: vec![],
+        models: MODELS.to_vec(),
+        seeds: 1,
+        demos: vec![],
+        image_sizes: vec![],
+        changes: vec![],
+        placements: Family::Test,
+        out: out.to_path_buf(),
+        launcher: Launcher::Local {
+            workers: 1,
+            exe: None,
+        },
+        log: Box::new(|_: &str| {}),
+    }
+}
+
 /// Another profile's settings are refused before anything is touched: the finished smoke
 /// stages would otherwise be reported as the quick profile's.
 fn refuse_other_settings(a: &Path) {
     let before_refusal = common::files(a);
     let refused = reproduce(&ReproduceOptions {
         profile: Profile::Quick,
-        tasks: vec![],
-        models: MODELS.to_vec(),
-        seeds: 1,
-        demos: vec![],
-        image_sizes: vec![],
-        out: a.to_path_buf(),
-        launcher: Launcher::Local {
-            workers: 1,
-            exe: None,
-        },
-        log: Box::new(|_: &str| {}),
+        ..smoke_options(a)
     })
     .unwrap_err();
     let message = refused.to_string();
@@ -277,6 +291,17 @@ fn refuse_other_settings(a: &Path) {
     );
     for needle in ["smoke", "image_size 16 → 32", "--profile smoke"] {
         assert!(message.contains(needle), "`{needle}` not in: {message}");
+    }
+    // The same profile as a study at development placements, with a setting changed.
+    let refused = reproduce(&ReproduceOptions {
+        changes: vec!["epochs=3".into()],
+        placements: Family::Development,
+        ..smoke_options(a)
+    })
+    .unwrap_err()
+    .to_string();
+    for needle in ["epochs 2 → 3", "placements \"test\" → \"development\""] {
+        assert!(refused.contains(needle), "`{needle}` not in: {refused}");
     }
     assert!(
         before_refusal == common::files(a),
@@ -291,18 +316,10 @@ fn bad_choices_and_other_protocols_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let attempt = |out: &Path, tasks: &[&str], models: &[Variant], seeds: usize| {
         reproduce(&ReproduceOptions {
-            profile: Profile::Smoke,
             tasks: tasks.iter().map(ToString::to_string).collect(),
             models: models.to_vec(),
             seeds,
-            demos: vec![],
-            image_sizes: vec![],
-            out: out.to_path_buf(),
-            launcher: Launcher::Local {
-                workers: 1,
-                exe: None,
-            },
-            log: Box::new(|_: &str| {}),
+            ..smoke_options(out)
         })
         .unwrap_err()
         .to_string()
@@ -327,26 +344,30 @@ fn bad_choices_and_other_protocols_are_refused() {
             "{needle}: the output directory was created"
         );
     }
-    // Sweep values out of range or repeated.
-    for (demos, sizes, needle) in [
-        (vec![5], vec![], "--demos 5"),
-        (vec![6, 6], vec![], "--demos 6"),
-        (vec![], vec![4], "--image-size 4"),
-        (vec![], vec![16, 16], "--image-size 16"),
+    // Sweep values out of range or repeated; settings changed to what no run could have;
+    // trials at the selection placements.
+    let change = |c: &str| (vec![], vec![], vec![c.to_string()], Family::Test);
+    for ((demos, sizes, changes, placements), needle) in [
+        ((vec![5], vec![], vec![], Family::Test), "--demos 5"),
+        ((vec![6, 6], vec![], vec![], Family::Test), "--demos 6"),
+        ((vec![], vec![4], vec![], Family::Test), "--image-size 4"),
+        (
+            (vec![], vec![16, 16], vec![], Family::Test),
+            "--image-size 16",
+        ),
+        (change("epoch=3"), "`epoch` is not a setting"),
+        (change("epochs=1"), "two candidates"),
+        (
+            (vec![], vec![], vec![], Family::Selection),
+            "--placements selection",
+        ),
     ] {
         let message = reproduce(&ReproduceOptions {
-            profile: Profile::Smoke,
-            tasks: vec![],
-            models: MODELS.to_vec(),
-            seeds: 1,
             demos,
             image_sizes: sizes,
-            out: fresh.clone(),
-            launcher: Launcher::Local {
-                workers: 1,
-                exe: None,
-            },
-            log: Box::new(|_: &str| {}),
+            changes,
+            placements,
+            ..smoke_options(&fresh)
         })
         .unwrap_err()
         .to_string();
@@ -448,6 +469,8 @@ fn jobs_run_one_by_one_give_the_local_launchers_results() {
         seeds: 1,
         demos: vec![],
         image_sizes: vec![],
+        changes: vec![],
+        placements: Family::Test,
         out: hand.clone(),
         launcher: Launcher::Plan,
         log: Box::new(|_: &str| {}),
@@ -481,6 +504,8 @@ fn jobs_run_one_by_one_give_the_local_launchers_results() {
         seeds: 1,
         demos: vec![6, 12],
         image_sizes: vec![],
+        changes: vec![],
+        placements: Family::Test,
         out: local.clone(),
         launcher: Launcher::Local {
             workers: 2,
@@ -534,6 +559,8 @@ fn kubernetes_manifests_parse_and_map_completion_indices_to_jobs() {
             seeds: 2,
             demos: vec![],
             image_sizes: vec![],
+            changes: vec![],
+            placements: Family::Test,
             out: out.clone(),
             launcher: Launcher::Kubernetes(options),
             log: Box::new(|_: &str| {}),

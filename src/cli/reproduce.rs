@@ -2,6 +2,7 @@
 
 use clap::{Args, ValueEnum};
 use dpl_testbed::pipeline::reproduce::k8s::K8sOptions;
+use dpl_testbed::pipeline::reproduce::protocol::Family;
 use dpl_testbed::pipeline::reproduce::slurm::SlurmOptions;
 use dpl_testbed::pipeline::reproduce::{Launcher, Profile, ReproduceOptions, reproduce, run_job};
 use std::path::PathBuf;
@@ -17,6 +18,16 @@ enum LauncherKind {
     Slurm,
     /// Kubernetes manifests (one Indexed Job per stage) in DIR/k8s/, with apply.sh.
     K8s,
+}
+
+/// Which placements `dpl reproduce` evaluates at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PlacementsArg {
+    /// The test family (seeds 20000 + training seed): the numbers to report.
+    Test,
+    /// The development family (seeds 1000 + training seed): a study that chooses a
+    /// setting; its report says it is not a result.
+    Development,
 }
 
 /// Run the whole pipeline (demos → train → select → eval → report) for tasks × models ×
@@ -45,6 +56,16 @@ pub struct ReproduceArgs {
     /// Sweep: image sides in px, comma-separated (`32,64`; default: the profile's).
     #[arg(long, value_delimiter = ',')]
     image_size: Vec<u32>,
+    /// A study: change one of the profile's settings (`epochs=30`, `select_from=20`,
+    /// `lr_schedule=constant`; repeat it for several). The directory records the changed
+    /// settings and the report names them. Choose settings with `--placements development`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    changes: Vec<String>,
+    /// Where the evaluation's trials (and the scripted and replay references beside them)
+    /// draw their placements from: test (the numbers to report) or development (for
+    /// choosing settings; docs/evaluation.md).
+    #[arg(long, value_enum, default_value_t = PlacementsArg::Test)]
+    placements: PlacementsArg,
     /// Output directory (reused: finished jobs are skipped). For Slurm and Kubernetes, on
     /// a filesystem every node shares.
     #[arg(long)]
@@ -54,7 +75,7 @@ pub struct ReproduceArgs {
     launcher: LauncherKind,
     /// Run one job of DIR/plan.json here (`train/3`; what a Slurm array element or a
     /// Kubernetes pod runs) and nothing else.
-    #[arg(long, conflicts_with_all = ["tasks", "models", "seeds", "launcher", "demos", "image_size"])]
+    #[arg(long, conflicts_with_all = ["tasks", "models", "seeds", "launcher", "demos", "image_size", "changes", "placements"])]
     job: Option<String>,
     /// Local workers, each with its own thread pool, each taking the ready job of the
     /// earliest stage, each training a child process of this executable (default: the
@@ -163,6 +184,11 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         seeds: args.seeds.unwrap_or(profile.default_seeds()),
         demos: args.demos,
         image_sizes: args.image_size,
+        changes: args.changes,
+        placements: match args.placements {
+            PlacementsArg::Test => Family::Test,
+            PlacementsArg::Development => Family::Development,
+        },
         out: args.out,
         launcher,
         log: Box::new(log),

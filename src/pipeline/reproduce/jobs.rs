@@ -394,8 +394,8 @@ impl<'a> Pipeline<'a> {
         Ok(done)
     }
 
-    /// Evaluates a run at the test placements (and draws the first seed's figures);
-    /// `false` when its evaluation was there. The report JSON, which marks it done, is
+    /// Evaluates a run at its settings' placement family (test; development in a study)
+    /// and draws the first seed's figures; `false` when its evaluation was there. The report JSON, which marks it done, is
     /// written last.
     fn eval(&self, run: &Run) -> Result<bool, Error> {
         let (tag, seed, log) = (&run.tag, run.seed, self.log);
@@ -410,7 +410,7 @@ impl<'a> Pipeline<'a> {
         let task = &self.plan.tasks[run.task];
         let placements = EvalOptions {
             trials: settings.trials,
-            seed: Family::Test.seed(seed),
+            seed: settings.placements.seed(seed),
             blend_in: settings.blend_in,
             ..EvalOptions::default()
         };

@@ -52,6 +52,7 @@ use crate::run::files::{create_dir, write_json};
 use dpl_model::Variant;
 use jobs::Pipeline;
 use plan::Plan;
+use protocol::Family;
 use std::path::{Path, PathBuf};
 
 /// Where the plan's jobs run.
@@ -93,6 +94,12 @@ pub struct ReproduceOptions {
     pub demos: Vec<usize>,
     /// Sweep axis: image sides (empty: the profile's).
     pub image_sizes: Vec<u32>,
+    /// Changes to the profile's settings (`key=value`, [`ProfileSettings::with_changes`]),
+    /// for a study at development placements; empty for the profile as it is.
+    pub changes: Vec<String>,
+    /// Where the evaluation's placements come from: [`Family::Test`] for results,
+    /// [`Family::Development`] for choosing settings.
+    pub placements: Family,
     /// Output directory.
     pub out: PathBuf,
     /// Where the jobs run.
@@ -110,9 +117,26 @@ impl std::fmt::Debug for ReproduceOptions {
             .field("seeds", &self.seeds)
             .field("demos", &self.demos)
             .field("image_sizes", &self.image_sizes)
+            .field("changes", &self.changes)
+            .field("placements", &self.placements)
             .field("out", &self.out)
             .field("launcher", &self.launcher)
             .finish_non_exhaustive()
+    }
+}
+
+impl ReproduceOptions {
+    /// The profile's settings with the options' changes and placement family (refused:
+    /// the selection family, which only checkpoint selection draws from).
+    pub fn settings(&self) -> Result<ProfileSettings, Error> {
+        if self.placements == Family::Selection {
+            return Err(Error::Run(
+                "--placements selection: the selection placements are for checkpoint selection only; evaluate at test (results) or development (choosing settings)".into(),
+            ));
+        }
+        let mut settings = self.profile.settings().with_changes(&self.changes)?;
+        settings.placements = self.placements;
+        Ok(settings)
     }
 }
 
@@ -188,8 +212,10 @@ fn check_choices(tasks: &[String], options: &ReproduceOptions) -> Result<(), Err
 /// The sweep's points: every demonstration count × image side asked for (the profile's
 /// where an axis is not swept). Refuses repeated values, fewer than
 /// [`profile::MIN_DEMOS`] demonstrations and image sides outside 8 ..= 256.
-fn sweep_points(options: &ReproduceOptions) -> Result<Vec<profile::Condition>, Error> {
-    let own = options.profile.settings();
+fn sweep_points(
+    options: &ReproduceOptions,
+    own: &ProfileSettings,
+) -> Result<Vec<profile::Condition>, Error> {
     let demos = if options.demos.is_empty() {
         vec![own.demos]
     } else {
@@ -236,13 +262,14 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
     };
     check_choices(&tasks, options)?;
     let out = &options.out;
+    let settings = options.settings()?;
     let plan = Plan::sweep(
         options.profile,
-        options.profile.settings(),
+        settings,
         &tasks,
         &options.models,
         options.seeds,
-        &sweep_points(options)?,
+        &sweep_points(options, &settings)?,
     );
     if let Launcher::Slurm(s) = &options.launcher {
         slurm::check_installed(s)?;

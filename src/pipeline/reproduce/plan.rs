@@ -49,7 +49,8 @@ pub enum Stage {
     Train,
     /// A run's checkpoint selection.
     Select,
-    /// A run's evaluation at the test placements (and, for seed 0, its figures).
+    /// A run's evaluation at the test placements (development ones in a study) and, for
+    /// seed 0, its figures.
     Eval,
     /// `report.md` and `results.json` from every evaluation.
     Report,

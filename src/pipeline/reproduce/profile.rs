@@ -2,7 +2,8 @@
 //! checkpoints are candidates and how many trials. The placement seeds each stage draws
 //! from are the protocol's ([`super::protocol`]).
 
-use super::protocol::PROTOCOL_VERSION;
+use super::protocol::{Family, PROTOCOL_VERSION};
+use crate::Error;
 use dpl_model::LrSchedule;
 use serde::{Deserialize, Serialize};
 
@@ -75,6 +76,16 @@ pub struct ProfileSettings {
     pub blend_in: usize,
     /// The version of the evaluation protocol (its placement-seed families).
     pub protocol: u32,
+    /// The family the evaluation's trials (and the references beside them) draw their
+    /// placements from: `test` for every profile; `development` for a study that chooses
+    /// settings (`dpl reproduce --placements development`), whose report says it is not a
+    /// result. Absent in directories begun before it existed, which were all test.
+    #[serde(default = "test_family")]
+    pub placements: Family,
+}
+
+fn test_family() -> Family {
+    Family::Test
 }
 
 impl Profile {
@@ -95,6 +106,7 @@ impl Profile {
                 select_trials: 8,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
+                placements: Family::Test,
             },
             Self::Standard => ProfileSettings {
                 image_size: 64,
@@ -114,6 +126,7 @@ impl Profile {
                 select_trials: 12,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
+                placements: Family::Test,
             },
             Self::Smoke => ProfileSettings {
                 demos: 6,
@@ -129,6 +142,7 @@ impl Profile {
                 select_trials: 1,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
+                placements: Family::Test,
             },
         }
     }
@@ -209,6 +223,95 @@ impl ProfileSettings {
         ]
     }
 
+    /// These settings with `changes` (`key=value`, `dpl reproduce --set`) applied in order:
+    /// a study at development placements of a setting the profile might take. The keys are
+    /// the fields of [`ProfileSettings`] but `protocol` and `placements` (`--placements`
+    /// says where trials draw from); a value is read as JSON, else as a string
+    /// (`lr_schedule=constant`). An unknown key, a value of the wrong kind or a
+    /// combination no run could have ([`ProfileSettings::check`]) is refused, naming it.
+    ///
+    /// ```
+    /// use dpl_testbed::pipeline::reproduce::Profile;
+    /// let quick = Profile::Quick.settings();
+    /// let short = quick.with_changes(&["epochs=30".into(), "select_from=20".into()]).unwrap();
+    /// assert_eq!((short.epochs, short.select_from, short.batch_size), (30, 20, 2));
+    /// assert!(quick.with_changes(&["epoch=30".into()]).is_err());
+    /// assert!(quick.with_changes(&["select_from=60".into()]).is_err());
+    /// ```
+    pub fn with_changes(&self, changes: &[String]) -> Result<Self, Error> {
+        let mut value = serde_json::to_value(self)?;
+        let fields = value
+            .as_object_mut()
+            .ok_or_else(|| Error::Run("profile settings are not a JSON object".into()))?;
+        for change in changes {
+            let (key, text) = change.split_once('=').ok_or_else(|| {
+                Error::Run(format!("--set {change}: expected key=value (`epochs=30`)"))
+            })?;
+            let key = key.trim();
+            if matches!(key, "protocol" | "placements") || !fields.contains_key(key) {
+                let mut keys: Vec<&str> = fields
+                    .keys()
+                    .map(String::as_str)
+                    .filter(|k| !matches!(*k, "protocol" | "placements"))
+                    .collect();
+                keys.sort_unstable();
+                return Err(Error::Run(format!(
+                    "--set {change}: `{key}` is not a setting that can change (settings: {})",
+                    keys.join(", ")
+                )));
+            }
+            let text = text.trim();
+            let parsed = serde_json::from_str(text)
+                .unwrap_or_else(|_| serde_json::Value::String(text.to_string()));
+            fields.insert(key.to_string(), parsed);
+        }
+        let changed: Self = serde_json::from_value(value)
+            .map_err(|e| Error::Run(format!("--set {}: {e}", changes.join(" --set "))))?;
+        changed.check()?;
+        Ok(changed)
+    }
+
+    /// Refuses settings no run could have: no demonstrations to train on, an image side
+    /// outside 8–256 px, no epoch, batch or trial, a rate or temperature that is not a
+    /// positive number, a selection window that holds fewer than two candidates.
+    pub fn check(&self) -> Result<(), Error> {
+        let bad = |what: &str| Err(Error::Run(format!("profile settings: {what}")));
+        if self.demos < MIN_DEMOS {
+            return bad(&format!("demos = {} (at least {MIN_DEMOS})", self.demos));
+        }
+        if !(8..=256).contains(&self.image_size) {
+            return bad(&format!("image_size = {} (8 to 256 px)", self.image_size));
+        }
+        for (name, v) in [
+            ("epochs", self.epochs),
+            ("batch_size", self.batch_size),
+            ("trials", self.trials),
+        ] {
+            if v == 0 {
+                return bad(&format!("{name} = 0 (at least 1)"));
+            }
+        }
+        for (name, v) in [
+            ("learning_rate", self.learning_rate),
+            ("temperature", self.temperature),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(&format!("{name} = {v} (a positive number)"));
+            }
+        }
+        if self.select_every > 0
+            && (self.select_trials == 0
+                || self.select_from == 0
+                || self.select_from + self.select_every > self.epochs)
+        {
+            return bad(&format!(
+                "select_every = {}, select_from = {}, select_trials = {} over {} epochs: the selection needs trials and two candidates (a snapshot at select_from, another select_every later, by the last epoch)",
+                self.select_every, self.select_from, self.select_trials, self.epochs
+            ));
+        }
+        Ok(())
+    }
+
     /// These settings at `c`, **at equal compute**: the epochs (and the snapshot schedule
     /// of the checkpoint selection) scale with the training demonstrations, so every point
     /// trains on as many sequences as the profile does. Epochs are rounded, and kept to
@@ -284,6 +387,63 @@ mod tests {
             image_size: 16,
         });
         assert_eq!((s12.epochs, s12.select_every, s12.select_from), (2, 1, 1));
+    }
+
+    #[test]
+    fn changes_apply_in_order_and_bad_ones_name_the_key_or_value() {
+        let quick = Profile::Quick.settings();
+        assert_eq!(quick.with_changes(&[]).unwrap(), quick);
+        let changed = quick
+            .with_changes(&[
+                "epochs=30".into(),
+                "select_from = 20".into(),
+                "lr_schedule=constant".into(),
+                "learning_rate=1e-3".into(),
+                "epochs=40".into(),
+            ])
+            .unwrap();
+        assert_eq!(
+            changed,
+            ProfileSettings {
+                epochs: 40,
+                select_from: 20,
+                lr_schedule: LrSchedule::Constant,
+                learning_rate: 1e-3,
+                ..quick
+            }
+        );
+        let refused = |change: &str| {
+            quick
+                .with_changes(&[change.to_string()])
+                .unwrap_err()
+                .to_string()
+        };
+        for (change, named) in [
+            ("epoch=30", "`epoch` is not a setting"),
+            ("protocol=1", "`protocol` is not a setting"),
+            ("placements=test", "`placements` is not a setting"),
+            ("epochs", "expected key=value"),
+            ("epochs=-3", "epochs=-3"),
+            ("lr_schedule=wobbly", "wobbly"),
+            ("epochs=0", "epochs = 0"),
+            ("temperature=0", "temperature = 0"),
+            ("image_size=4", "image_size = 4"),
+            ("demos=5", "demos = 5"),
+            // The window 35..50 holds no candidate after epoch 30.
+            ("epochs=30", "select_from = 35"),
+        ] {
+            let message = refused(change);
+            assert!(message.contains(named), "{change}: {message}");
+        }
+        // Every profile's own settings pass the same check.
+        for p in [
+            Profile::Quick,
+            Profile::Standard,
+            Profile::Paper,
+            Profile::Smoke,
+        ] {
+            p.settings().check().unwrap();
+        }
     }
 
     #[test]

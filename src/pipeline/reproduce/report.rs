@@ -72,7 +72,7 @@ pub struct Cell {
     pub rms_jerk: Vec<f64>,
     /// Mean attention rate per seed.
     pub attention: Vec<f64>,
-    /// Demonstrator jerk (reference) at each seed's test placements.
+    /// Demonstrator jerk (reference) at each seed's evaluation placements.
     pub demo_jerk: Vec<f64>,
     /// Success rate (%) of the demonstrations' commands replayed at the model rate, per
     /// seed.
@@ -276,6 +276,42 @@ fn jobs(r: &mut String, t: &Timing) {
     let _ = writeln!(r);
 }
 
+/// A study's warning in the preamble: trials at development placements, or
+/// settings other than the profile's (each named with the profile's value).
+fn study_banner(r: &mut String, input: &ReportInput<'_>) {
+    let (s, own) = (input.settings, input.profile.settings());
+    let (now, then) = (serde_json::to_value(s), serde_json::to_value(own));
+    let changed: Vec<String> = match (now, then) {
+        (Ok(serde_json::Value::Object(now)), Ok(then)) => now
+            .iter()
+            .filter(|(k, v)| k.as_str() != "placements" && then.get(k.as_str()) != Some(v))
+            .map(|(k, v)| format!("{k} = {v} (the profile: {})", then[k.as_str()]))
+            .collect(),
+        _ => Vec::new(),
+    };
+    if s.placements == Family::Test && changed.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        r,
+        "**A study, not a result.** {}{}\n",
+        if s.placements == Family::Test {
+            String::new()
+        } else {
+            "The trials ran at development placements, which are for choosing settings: do not report these numbers as the profile's. ".to_string()
+        },
+        if changed.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "Settings changed from the {} profile's: {}.",
+                input.profile.name(),
+                changed.join("; ")
+            )
+        }
+    );
+}
+
 fn preamble(r: &mut String, input: &ReportInput<'_>) {
     let s = input.settings;
     let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", input.profile);
@@ -311,11 +347,22 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         r,
         "Ours: mean over seeds (± std over seeds when there are several); in Table II, in brackets, the 95 % Wilson interval of the success rate over all of the cell's trials, and with several seeds each seed's successes. Paper: Tables II–IV of the paper (sim, 36 trials). Jerk: Σ‖third difference of the TCP position at 50 Hz / Δt³‖² over an episode [m²/s⁶], mean over trials; attention rate: mean ‖Δpoint‖/Δt of the encoder's points at 10 Hz in [0, 1] image coordinates [1/s].\n"
     );
+    study_banner(r, input);
     let _ = writeln!(
         r,
-        "Protocol {}: every number here comes from *test* placements (seeds {} + training seed), which nothing else draws from; checkpoints are chosen at *selection* placements (seeds {} + training seed); settings are chosen at *development* placements (every other seed). See docs/evaluation.md.\n",
+        "Protocol {}: {}; checkpoints are chosen at *selection* placements (seeds {} + training seed); settings are chosen at *development* placements (every other seed). See docs/evaluation.md.\n",
         s.protocol,
-        Family::Test.seed(0),
+        if s.placements == Family::Test {
+            format!(
+                "every number here comes from *test* placements (seeds {} + training seed), which nothing else draws from",
+                Family::Test.seed(0)
+            )
+        } else {
+            format!(
+                "every trial here ran at *development* placements (seeds {} + training seed)",
+                s.placements.seed(0)
+            )
+        },
         Family::Selection.seed(0)
     );
     if s.blend_in > 0 {
@@ -365,7 +412,7 @@ fn sweep_tables(r: &mut String, input: &ReportInput<'_>) {
         }
         let _ = writeln!(
             r,
-            "## Success against {title}\n\nA sweep at equal compute: every point's runs train on as many sequences as the profile's (the epochs scale with the training demonstrations: `E ep`), with {} {} throughout. Success rate [%] at the test placements, as in Table II.\n",
+            "## Success against {title}\n\nA sweep at equal compute: every point's runs train on as many sequences as the profile's (the epochs scale with the training demonstrations: `E ep`), with {} {} throughout. Success rate [%] at the evaluation's placements, as in Table II.\n",
             other(main),
             AXES[1 - i].1
         );
@@ -596,12 +643,16 @@ mod tests {
     }
 
     fn report(seeds: usize, cell: Cell) -> String {
+        report_of(&Profile::Smoke.settings(), seeds, cell)
+    }
+
+    fn report_of(settings: &ProfileSettings, seeds: usize, cell: Cell) -> String {
         let tasks = vec!["drawer".to_string()];
         render_report(&ReportInput {
             profile: Profile::Smoke,
             models: &[Variant::SensoryUnion],
             seeds,
-            settings: &Profile::Smoke.settings(),
+            settings,
             tasks: &tasks,
             cells: std::slice::from_ref(&cell),
             sweep: std::slice::from_ref(&cell),
@@ -632,6 +683,41 @@ mod tests {
             one.contains("| (iii): ours | 41.7 [27–58] | 83.3 |"),
             "{one}"
         );
+    }
+
+    #[test]
+    fn a_study_says_so_and_names_what_it_changed() {
+        let own = report(1, cell(&[1], 2));
+        assert!(!own.contains("A study"), "{own}");
+        assert!(
+            own.contains("comes from *test* placements (seeds 20000"),
+            "{own}"
+        );
+        let changed = ProfileSettings {
+            epochs: 3,
+            ..Profile::Smoke.settings()
+        };
+        let r = report_of(&changed, 1, cell(&[1], 2));
+        assert!(
+            r.contains("**A study, not a result.** Settings changed from the smoke profile's: epochs = 3 (the profile: 2)."),
+            "{r}"
+        );
+        assert!(r.contains("comes from *test* placements"), "{r}");
+        let development = ProfileSettings {
+            placements: Family::Development,
+            ..Profile::Smoke.settings()
+        };
+        let r = report_of(&development, 1, cell(&[1], 2));
+        assert!(
+            r.contains("The trials ran at development placements"),
+            "{r}"
+        );
+        assert!(!r.contains("Settings changed"), "{r}");
+        assert!(
+            r.contains("ran at *development* placements (seeds 1000"),
+            "{r}"
+        );
+        assert!(!r.contains("*test* placements"), "{r}");
     }
 
     #[test]
