@@ -159,11 +159,17 @@ fn claim_output(out: &Path, profile: Profile, settings: &ProfileSettings) -> Res
         })
         .transpose()?;
     if let Some(then) = recorded {
+        // Read through the settings' own defaults where the record parses, so a field added
+        // since (`placements`, absent = test) is compared as its default, not as missing.
+        let old = serde_json::from_value::<ProfileSettings>(then["settings"].clone())
+            .ok()
+            .and_then(|s| serde_json::to_value(s).ok())
+            .unwrap_or_else(|| then["settings"].clone());
         let differences: Vec<String> = now
             .as_object()
             .into_iter()
             .flatten()
-            .filter_map(|(key, value)| match then["settings"].get(key.as_str()) {
+            .filter_map(|(key, value)| match old.get(key.as_str()) {
                 Some(old) if old == value => None,
                 Some(old) => Some(format!("{key} {old} → {value}")),
                 None => Some(format!("{key} not recorded → {value}")),
@@ -368,4 +374,43 @@ pub fn run_job(
         job.name,
         started.elapsed().as_secs_f64()
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: a directory stamped before `placements` existed (so at the test
+    /// placements) is resumed by the same profile, and still refused by a study.
+    #[test]
+    fn a_stamp_from_before_the_placements_field_is_read_as_test() {
+        let dir = tempfile::tempdir().unwrap();
+        let settings = Profile::Smoke.settings();
+        let mut old = serde_json::to_value(settings).unwrap();
+        old.as_object_mut().unwrap().remove("placements");
+        let stamp = serde_json::json!({ "profile": "smoke", "settings": old });
+        let path = dir.path().join(STAMP_FILE);
+        std::fs::write(&path, stamp.to_string()).unwrap();
+        claim_output(dir.path(), Profile::Smoke, &settings).unwrap();
+        let study = ProfileSettings {
+            placements: Family::Development,
+            ..settings
+        };
+        let refused = claim_output(dir.path(), Profile::Smoke, &study)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            refused.contains("placements \"test\" → \"development\""),
+            "{refused}"
+        );
+        // A field the old record lacks and whose default differs is still a difference.
+        let mut older = serde_json::to_value(settings).unwrap();
+        older.as_object_mut().unwrap().remove("blend_in");
+        let stamp = serde_json::json!({ "profile": "smoke", "settings": older });
+        std::fs::write(&path, stamp.to_string()).unwrap();
+        let refused = claim_output(dir.path(), Profile::Smoke, &settings)
+            .unwrap_err()
+            .to_string();
+        assert!(refused.contains("blend_in 0 → 5"), "{refused}");
+    }
 }
