@@ -65,8 +65,12 @@ impl RunConfig {
 }
 
 /// Merges `overlay` into `base`, refusing keys that `base` does not have and values of
-/// another type.
-fn merge(base: &mut toml::Value, overlay: &toml::Value, path: &str) -> Result<(), String> {
+/// another type (also what `dpl reproduce --set` changes a profile's settings with).
+pub(crate) fn merge(
+    base: &mut toml::Value,
+    overlay: &toml::Value,
+    path: &str,
+) -> Result<(), String> {
     match (base, overlay) {
         (toml::Value::Table(b), toml::Value::Table(o)) => {
             for (k, v) in o {
@@ -112,7 +116,7 @@ fn merge(base: &mut toml::Value, overlay: &toml::Value, path: &str) -> Result<()
 }
 
 /// Parses `key.path=value` into a nested table (value as TOML, else as a string).
-fn parse_set(item: &str) -> Result<toml::Value, String> {
+pub(crate) fn parse_set(item: &str) -> Result<toml::Value, String> {
     let (key, value) = item
         .split_once('=')
         .ok_or_else(|| format!("--set `{item}`: expected key=value"))?;

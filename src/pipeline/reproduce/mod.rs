@@ -241,7 +241,7 @@ fn sweep_points(
         }
     }
     for (i, &px) in sizes.iter().enumerate() {
-        if !(8..=256).contains(&px) || sizes[..i].contains(&px) {
+        if !profile::IMAGE_SIDES.contains(&px) || sizes[..i].contains(&px) {
             return Err(Error::Run(format!(
                 "--image-size {px}: each side must be 8 to 256 px and named once"
             )));

@@ -4,6 +4,7 @@
 
 use super::protocol::{Family, PROTOCOL_VERSION};
 use crate::Error;
+use crate::run::config::{merge, parse_set};
 use dpl_model::LrSchedule;
 use serde::{Deserialize, Serialize};
 
@@ -188,6 +189,9 @@ pub struct Condition {
 /// position.
 pub const MIN_DEMOS: usize = 6;
 
+/// The image sides a run may have (px).
+pub const IMAGE_SIDES: std::ops::RangeInclusive<u32> = 8..=256;
+
 /// How many of `n` demonstrations are trained on: the first round holds the five teaching
 /// and the four validation positions, later rounds teaching positions only
 /// (`dpl_tasks::demos::demo_placements`).
@@ -226,8 +230,8 @@ impl ProfileSettings {
     /// These settings with `changes` (`key=value`, `dpl reproduce --set`) applied in order:
     /// a study at development placements of a setting the profile might take. The keys are
     /// the fields of [`ProfileSettings`] but `protocol` and `placements` (`--placements`
-    /// says where trials draw from); a value is read as JSON, else as a string
-    /// (`lr_schedule=constant`). An unknown key, a value of the wrong kind or a
+    /// says where trials draw from); values are parsed and type-checked as `dpl train
+    /// --set` does (TOML, else a string: `lr_schedule=constant`). An unknown key, a value of the wrong kind or a
     /// combination no run could have ([`ProfileSettings::check`]) is refused, naming it.
     ///
     /// ```
@@ -239,34 +243,34 @@ impl ProfileSettings {
     /// assert!(quick.with_changes(&["select_from=60".into()]).is_err());
     /// ```
     pub fn with_changes(&self, changes: &[String]) -> Result<Self, Error> {
-        let mut value = serde_json::to_value(self)?;
-        let fields = value
-            .as_object_mut()
-            .ok_or_else(|| Error::Run("profile settings are not a JSON object".into()))?;
+        let refused =
+            |change: &str, message: String| Error::Run(format!("--set {change}: {message}"));
+        let mut value = toml::Value::try_from(self).map_err(|e| Error::Run(e.to_string()))?;
+        let changeable: Vec<String> = value
+            .as_table()
+            .into_iter()
+            .flat_map(|t| t.keys())
+            .filter(|k| !matches!(k.as_str(), "protocol" | "placements"))
+            .cloned()
+            .collect();
         for change in changes {
-            let (key, text) = change.split_once('=').ok_or_else(|| {
-                Error::Run(format!("--set {change}: expected key=value (`epochs=30`)"))
-            })?;
-            let key = key.trim();
-            if matches!(key, "protocol" | "placements") || !fields.contains_key(key) {
-                let mut keys: Vec<&str> = fields
-                    .keys()
-                    .map(String::as_str)
-                    .filter(|k| !matches!(*k, "protocol" | "placements"))
-                    .collect();
-                keys.sort_unstable();
-                return Err(Error::Run(format!(
-                    "--set {change}: `{key}` is not a setting that can change (settings: {})",
-                    keys.join(", ")
-                )));
+            let overlay = parse_set(change).map_err(Error::Run)?;
+            let key = overlay.as_table().and_then(|t| t.keys().next());
+            if !key.is_some_and(|k| changeable.contains(k)) {
+                return Err(refused(
+                    change,
+                    format!(
+                        "`{}` is not a setting that can change (settings: {})",
+                        key.map_or("", String::as_str),
+                        changeable.join(", ")
+                    ),
+                ));
             }
-            let text = text.trim();
-            let parsed = serde_json::from_str(text)
-                .unwrap_or_else(|_| serde_json::Value::String(text.to_string()));
-            fields.insert(key.to_string(), parsed);
+            merge(&mut value, &overlay, "").map_err(|m| refused(change, m))?;
         }
-        let changed: Self = serde_json::from_value(value)
-            .map_err(|e| Error::Run(format!("--set {}: {e}", changes.join(" --set "))))?;
+        let changed: Self = value
+            .try_into()
+            .map_err(|e: toml::de::Error| refused(&changes.join(" --set "), e.to_string()))?;
         changed.check()?;
         Ok(changed)
     }
@@ -279,7 +283,7 @@ impl ProfileSettings {
         if self.demos < MIN_DEMOS {
             return bad(&format!("demos = {} (at least {MIN_DEMOS})", self.demos));
         }
-        if !(8..=256).contains(&self.image_size) {
+        if !IMAGE_SIDES.contains(&self.image_size) {
             return bad(&format!("image_size = {} (8 to 256 px)", self.image_size));
         }
         for (name, v) in [
