@@ -4,41 +4,6 @@ mod cli;
 
 use clap::Parser;
 
-/// Keeps glibc from handing freed memory back to the kernel after every large free.
-///
-/// A training step allocates and frees the same large buffers (layer outputs of 40–75 MB
-/// at batch 160, im2col tiles, the packing buffers `gemm` allocates on every call) many
-/// times, from several threads. With glibc's defaults every allocation above 32 MB is a
-/// fresh `mmap`, so its pages are faulted in and zeroed again on each use, and freed heap
-/// tops are trimmed: measured 3.4 million page faults and ~40 % of the CPU time in the
-/// kernel for 12 training steps. Serving large blocks from the heap (`M_MMAP_MAX` = 0;
-/// glibc still falls back to `mmap` when the heap cannot grow) keeps that memory in the
-/// process for reuse: 0.19 million faults, ~2 % in the kernel, about twice the training
-/// throughput (docs/performance.md). The heap is never trimmed (`M_TRIM_THRESHOLD` = −1):
-/// a trim threshold of 1 GiB still gave a real epoch — batches of different lengths, a
-/// peak heap of ~1.7 GB at 64 px — 5.0 million faults for 12 steps and 18 s per epoch,
-/// against 0.5 million and 11.3 s untrimmed (`dpl bench epoch`, docs/performance.md). The
-/// process keeps its peak heap until it exits. Variables the user sets
-/// (`MALLOC_MMAP_MAX_`, `MALLOC_TRIM_THRESHOLD_`) take precedence.
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-#[allow(unsafe_code)]
-fn tune_allocator() {
-    // −1: never trim (mallopt(3)).
-    const TRIM_THRESHOLD: libc::c_int = -1;
-    if std::env::var_os("MALLOC_MMAP_MAX_").is_none() {
-        // SAFETY: mallopt only sets an allocator parameter; it runs first thing in `main`,
-        // before this process starts any other thread.
-        unsafe { libc::mallopt(libc::M_MMAP_MAX, 0) };
-    }
-    if std::env::var_os("MALLOC_TRIM_THRESHOLD_").is_none() {
-        // SAFETY: as above.
-        unsafe { libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD) };
-    }
-}
-
-#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
-fn tune_allocator() {}
-
 /// Mesa's Vulkan device-select layer tries to reach a Wayland display when it enumerates
 /// devices and prints `error: XDG_RUNTIME_DIR is invalid or not set` on every headless
 /// machine; the renderer enumerates adapters itself, so the layer is switched off unless the
@@ -55,7 +20,8 @@ fn quiet_mesa_device_select() {
 }
 
 fn main() {
-    tune_allocator();
+    // Large buffers stay in the heap for reuse (the rationale is in that function).
+    dpl_model::host::tune_allocator();
     quiet_mesa_device_select();
     let args = cli::Cli::parse();
     let code = match cli::run(args) {

@@ -5,6 +5,9 @@ use dpl_model::kernels::{Conv3x3, ConvKind};
 use std::time::Instant;
 
 fn main() {
+    // The `dpl` binary's allocator settings: without them every call pays page faults on
+    // its fresh output buffers (a third of conv2's time at 32 px), which training does not.
+    dpl_model::host::tune_allocator();
     let frames: usize = std::env::args()
         .nth(1)
         .and_then(|a| a.parse().ok())

@@ -13,7 +13,8 @@
 //!   operation with its own backward that runs them (the fast training path);
 //! - [`train`]: seeded, resumable training with Adam and validation;
 //! - [`checkpoint`]: self-contained checkpoint files;
-//! - [`policy`]: the closed-loop rollout policy.
+//! - [`policy`]: the closed-loop rollout policy;
+//! - [`host`]: the process's allocator settings that CPU training depends on.
 
 pub use burn;
 
@@ -23,6 +24,7 @@ pub mod data;
 pub mod fastattention;
 pub mod fastconv;
 pub mod fastlstm;
+pub mod host;
 pub mod kernels;
 pub mod loss;
 pub mod model;

@@ -317,14 +317,14 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
     let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", input.profile);
     let _ = writeln!(
         r,
-        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {:?} schedule, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
+        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {} schedule, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
         s.demos,
         s.image_size,
         s.image_size,
         s.epochs,
         s.batch_size,
         s.learning_rate,
-        s.lr_schedule,
+        s.lr_schedule.name(),
         s.temperature,
         s.trials,
         input.seeds,
