@@ -36,6 +36,7 @@ pub fn tune_allocator() {
     }
 }
 
-/// Does nothing: the thresholds are glibc's (see the Linux/glibc build's documentation).
+/// Does nothing here: only glibc's allocator has these thresholds (see the Linux build's
+/// documentation).
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
 pub fn tune_allocator() {}
