@@ -395,8 +395,8 @@ impl<'a> Pipeline<'a> {
     }
 
     /// Evaluates a run at its settings' placement family (test; development in a study)
-    /// and draws the first seed's figures; `false` when its evaluation was there. The report JSON, which marks it done, is
-    /// written last.
+    /// and draws the first seed's figures; `false` when its evaluation was there. The
+    /// report JSON, which marks it done, is written last.
     fn eval(&self, run: &Run) -> Result<bool, Error> {
         let (tag, seed, log) = (&run.tag, run.seed, self.log);
         let selection = self.chosen(run)?;
