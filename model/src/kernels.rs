@@ -10,9 +10,11 @@
 //! | transposed `[ci, co, 3, 3]` | `W̃ · im2col(pad₂ X)` | `W · im2col(dZ)` | `X · im2col(dZ)ᵀ` |
 //!
 //! (W̃: W flipped and with its two channel axes swapped; pad₂: a border of two zeros).
-//! On CPUs with AVX2 and FMA all of them run the direct kernels of `direct` (shifted rows
-//! of the frame itself, no im2col matrix; the forward's bias and LeakyReLU fused into
-//! their last pass). Elsewhere each is im2col and one matrix product (`gemm`, the crate
+//! On CPUs with AVX2 and FMA those with both channel counts multiples of 8 and at least 16
+//! (conv2, deconv2) run Winograd's F(2×2, 3×3) (`winograd`: 16 multiply-adds per 2×2
+//! outputs instead of 36), the others the direct kernels of `direct` (shifted rows of the
+//! frame itself, no im2col matrix); both fuse the forward's bias and LeakyReLU into their
+//! last pass. Elsewhere each is im2col and one matrix product (`gemm`, the crate
 //! burn-flex uses, single-threaded inside each frame task) per row tile small enough to
 //! stay in L2; where the padded input has more channels than the output (conv dX with
 //! co > ci, transposed forward with ci > co) the adjoint form `col2im(Wᵀ · ·)` is used
@@ -29,6 +31,8 @@ use rayon::prelude::*;
 
 #[cfg(target_arch = "x86_64")]
 mod direct;
+#[cfg(target_arch = "x86_64")]
+mod winograd;
 
 /// Frames whose weight gradients are accumulated together before the ordered sum over
 /// chunks (fixed, so the summation order never depends on the thread count).
@@ -141,17 +145,18 @@ impl Conv3x3 {
         let (oh, ow) = (self.out_height(), self.out_width());
         // A convolution correlates x with W; a transposed one correlates x padded by 2
         // with W flipped and transposed.
-        let gather = self.kind == ConvKind::Conv || ci <= co || path == Path::Direct;
+        let gather = self.kind == ConvKind::Conv || ci <= co || path != Path::Im2col;
         let w_gather = match self.kind {
             ConvKind::Conv => w.to_vec(),
             ConvKind::Transposed if gather => flip_transpose(w, ci, co),
             ConvKind::Transposed => Vec::new(),
         };
+        let transformed = winograd_filters(&w_gather, (ci, co), path);
         let mut y = vec![0.0f32; frames * self.out_len()];
         y.par_chunks_mut(self.out_len())
             .zip(x.par_chunks(self.in_len()))
             .for_each_init(Scratch::default, |scratch, (y, x)| {
-                let wm = Mat::rows(&w_gather, co, 9 * ci);
+                let wm = (Mat::rows(&w_gather, co, 9 * ci), transformed.as_deref());
                 let epilogue = Epilogue::BiasLeaky(b, self.slope);
                 match self.kind {
                     ConvKind::Conv => {
@@ -212,6 +217,11 @@ impl Conv3x3 {
             ConvKind::Conv => Vec::new(),
             ConvKind::Transposed => w.to_vec(),
         };
+        let transformed = if input_grad {
+            winograd_filters(&w_gather, (co, ci), path)
+        } else {
+            None
+        };
         let mut dx = vec![0.0f32; if input_grad { frames * in_len } else { 0 }];
         let dx_chunks: Vec<Option<&mut [f32]>> = if input_grad {
             dx.chunks_mut(CHUNK_FRAMES * in_len).map(Some).collect()
@@ -228,7 +238,7 @@ impl Conv3x3 {
                 let mut db = vec![0.0f32; co];
                 let mut dz = vec![0.0f32; out_len];
                 let mut scratch = Scratch::default();
-                let wm = Mat::rows(&w_gather, ci, 9 * co);
+                let wm = (Mat::rows(&w_gather, ci, 9 * co), transformed.as_deref());
                 for f in 0..x.len() / in_len {
                     let x = &x[f * in_len..(f + 1) * in_len];
                     let y = &y[f * out_len..(f + 1) * out_len];
@@ -279,7 +289,7 @@ impl Conv3x3 {
     fn gather_input_grad(&self, path: Path) -> bool {
         self.kind == ConvKind::Transposed
             || self.channels_out <= self.channels_in
-            || path == Path::Direct
+            || path != Path::Im2col
     }
 
     /// One frame's input gradient from its `dz`: a convolution's is `dz` padded by 2
@@ -289,7 +299,7 @@ impl Conv3x3 {
     fn input_grad_frame(
         &self,
         dz: &[f32],
-        (w, w_gather): (&[f32], Mat<'_>),
+        (w, w_gather): (&[f32], (Mat<'_>, Option<&[f32]>)),
         dx: &mut [f32],
         scratch: &mut Scratch,
         path: Path,
@@ -432,18 +442,23 @@ enum Path {
     /// The direct kernels of [`direct`] (AVX2 + FMA). They read the frame itself, so every
     /// correlation takes the gather form (over the input padded by 2); the adjoint form
     /// only saves im2col work.
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    /// (Only the tests take it alone, to compare Winograd's layers with it.)
+    #[cfg_attr(any(not(target_arch = "x86_64"), not(test)), allow(dead_code))]
     Direct,
+    /// Winograd F(2×2, 3×3) ([`winograd`]) where both channel counts are multiples of
+    /// eight, the direct kernels otherwise (AVX2 + FMA).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Winograd,
     /// im2col + `gemm`.
     Im2col,
 }
 
 impl Path {
-    /// The direct kernels where the CPU runs them, im2col elsewhere.
+    /// Winograd and the direct kernels where the CPU runs them, im2col elsewhere.
     fn best() -> Self {
         #[cfg(target_arch = "x86_64")]
         if direct::available() {
-            return Path::Direct;
+            return Path::Winograd;
         }
         Path::Im2col
     }
@@ -456,6 +471,17 @@ enum Epilogue<'a> {
     Accumulate,
     /// `out = LeakyReLU(bias[o] + S)` (the slope, if any): a layer's forward.
     BiasLeaky(&'a [f32], Option<f32>),
+}
+
+/// The Winograd transform of a correlation's row-major weights `[co, 9 · channels]`,
+/// once per layer call, where `path` takes that form for these channel counts.
+fn winograd_filters(w: &[f32], (channels, co): (usize, usize), path: Path) -> Option<Vec<f32>> {
+    #[cfg(target_arch = "x86_64")]
+    if path == Path::Winograd && !w.is_empty() && winograd::applies(channels, co) {
+        return Some(winograd::filters(w, channels, co));
+    }
+    let _ = (w, channels, co, path);
+    None
 }
 
 /// LeakyReLU in place (`None`: identity).
@@ -475,7 +501,7 @@ fn leaky(values: &mut [f32], slope: Option<f32>) {
 /// im2col + `gemm`.
 fn correlate(
     (x, channels, h, w): (&[f32], usize, usize, usize),
-    weights: Mat<'_>,
+    (weights, transformed): (Mat<'_>, Option<&[f32]>),
     out: &mut [f32],
     cols: &mut Vec<f32>,
     (epilogue, path): (Epilogue<'_>, Path),
@@ -484,10 +510,24 @@ fn correlate(
         weights.col_stride == 1 && weights.row_stride == weights.cols,
         "row-major weights"
     );
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = transformed;
     #[cfg(target_arch = "x86_64")]
-    if path == Path::Direct {
-        let co = weights.rows;
-        direct::correlate((x, channels, h, w), (weights.data, co), out, cols, epilogue);
+    if path != Path::Im2col {
+        let (input, co) = ((x, channels, h, w), weights.rows);
+        if path == Path::Winograd && winograd::applies(channels, co) {
+            let own;
+            let u = match transformed {
+                Some(u) => u,
+                None => {
+                    own = winograd::filters(weights.data, channels, co);
+                    &own
+                }
+            };
+            winograd::correlate(input, (u, co), out, cols, epilogue);
+        } else {
+            direct::correlate(input, (weights.data, co), out, cols, epilogue);
+        }
         return;
     }
     let plane = (h - 2) * (w - 2);
@@ -530,9 +570,13 @@ fn correlate_weight_grad(
     path: Path,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if path == Path::Direct {
+    if path != Path::Im2col {
         let co = g.len() / ((h - 2) * (w - 2));
-        direct::weight_grad((g, co), (x, channels, h, w), dw, cols);
+        if path == Path::Winograd && winograd::applies(channels, co) {
+            winograd::weight_grad((g, co), (x, channels, h, w), dw, cols);
+        } else {
+            direct::weight_grad((g, co), (x, channels, h, w), dw, cols);
+        }
         return;
     }
     weight_grad_im2col(x, channels, h, w, g, dw, cols);
@@ -840,13 +884,16 @@ mod tests {
             .collect()
     }
 
-    /// Each layer on both paths: the direct kernels where the CPU runs them (else im2col
-    /// twice) and im2col + `gemm`, the other CPUs' path.
+    /// Each layer on every path: Winograd's and the direct kernels where the CPU runs
+    /// them, and im2col + `gemm`, the other CPUs' path.
     fn with_paths(layers: impl IntoIterator<Item = Conv3x3>) -> Vec<(Conv3x3, Path)> {
-        let paths = [Path::best(), Path::Im2col];
+        let paths = match Path::best() {
+            Path::Winograd => vec![Path::Winograd, Path::Direct, Path::Im2col],
+            best => vec![best, Path::Im2col],
+        };
         layers
             .into_iter()
-            .flat_map(|l| paths.map(|p| (l, p)))
+            .flat_map(|l| paths.iter().map(move |&p| (l, p)))
             .collect()
     }
 
@@ -1162,20 +1209,32 @@ mod tests {
         }
     }
 
+    /// For the direct kernels (4 → 6 channels) and Winograd's (16 → 24, both kinds).
     #[test]
     fn results_do_not_depend_on_the_thread_count() {
-        let layer = Conv3x3 {
-            kind: ConvKind::Conv,
-            channels_in: 4,
-            channels_out: 6,
+        let layer = |kind, channels_in, channels_out| Conv3x3 {
+            kind,
+            channels_in,
+            channels_out,
             height: 12,
             width: 10,
             slope: Some(0.3),
         };
+        let layers = [
+            layer(ConvKind::Conv, 4, 6),
+            layer(ConvKind::Conv, 16, 24),
+            layer(ConvKind::Transposed, 16, 24),
+        ];
+        for layer in layers {
+            thread_count_leaves_the_bits(layer);
+        }
+    }
+
+    fn thread_count_leaves_the_bits(layer: Conv3x3) {
         let frames = 11;
         let x = values(frames * layer.in_len(), 8);
         let w = values(layer.weight_len(), 9);
-        let b = values(6, 10);
+        let b = values(layer.channels_out, 10);
         let dy = values(frames * layer.out_len(), 11);
         let run = |threads: usize, path: Path| {
             rayon::ThreadPoolBuilder::new()
@@ -1194,10 +1253,168 @@ mod tests {
                 panic!("thread pools");
             };
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&one.0), bits(&three.0));
-            assert_eq!(bits(&one.1.input), bits(&three.1.input));
-            assert_eq!(bits(&one.1.weight), bits(&three.1.weight));
-            assert_eq!(bits(&one.1.bias), bits(&three.1.bias));
+            assert_eq!(bits(&one.0), bits(&three.0), "{layer:?}");
+            assert_eq!(bits(&one.1.input), bits(&three.1.input), "{layer:?}");
+            assert_eq!(bits(&one.1.weight), bits(&three.1.weight), "{layer:?}");
+            assert_eq!(bits(&one.1.bias), bits(&three.1.bias), "{layer:?}");
+        }
+    }
+
+    /// Shapes for Winograd's kernels `(co, c, h, w)`: one tile with three of its four
+    /// outputs past the edge, odd outputs, rows narrower than a vector, exactly one vector
+    /// and a vector and a part, both product blocks (co 16 and 24), more tiles than a block.
+    #[cfg(target_arch = "x86_64")]
+    const WINOGRAD_SHAPES: [(usize, usize, usize, usize); 6] = [
+        (16, 16, 3, 3),
+        (24, 16, 7, 9),
+        (16, 24, 7, 7),
+        (16, 32, 12, 10),
+        (24, 16, 9, 14),
+        (32, 16, 20, 21),
+    ];
+
+    /// Winograd's correlation (onto a start, and with the bias and LeakyReLU) and weight
+    /// gradient against the definition, in f64.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn winograd_matches_the_definition() {
+        if !super::direct::available() {
+            return;
+        }
+        for (co, c, h, w) in WINOGRAD_SHAPES {
+            let (oh, ow) = (h - 2, w - 2);
+            let x = values(c * h * w, 31);
+            let wt = values(co * 9 * c, 32);
+            let start = values(co * oh * ow, 33);
+            let bias = values(co, 34);
+            let u = super::winograd::filters(&wt, c, co);
+            let (mut sums, mut activated) = (start.clone(), vec![f32::NAN; co * oh * ow]);
+            let input = (&x[..], c, h, w);
+            let scratch = &mut Vec::new();
+            super::winograd::correlate(input, (&u, co), &mut sums, scratch, Epilogue::Accumulate);
+            let leaky = Epilogue::BiasLeaky(&bias, Some(0.3));
+            super::winograd::correlate(input, (&u, co), &mut activated, scratch, leaky);
+            for o in 0..co {
+                for p in 0..oh * ow {
+                    let (i, j) = (p / ow, p % ow);
+                    let mut e = 0.0f64;
+                    for ch in 0..c {
+                        for k in 0..9 {
+                            let xv = x[(ch * h + i + k / 3) * w + j + k % 3] as f64;
+                            e += wt[(o * c + ch) * 9 + k] as f64 * xv;
+                        }
+                    }
+                    let idx = o * oh * ow + p;
+                    let tol = 1e-4 * (1.0 + e.abs());
+                    let accumulated = start[idx] as f64 + e;
+                    assert!(
+                        (sums[idx] as f64 - accumulated).abs() < tol,
+                        "{co} {c} {h}×{w}"
+                    );
+                    let z = bias[o] as f64 + e;
+                    let expected = if z < 0.0 { 0.3 * z } else { z };
+                    let got = activated[idx] as f64;
+                    assert!((got - expected).abs() < tol, "{co} {c} {h}×{w} [{idx}]");
+                }
+            }
+            // The weight gradient: g `[co, oh, ow]` against x `[c, h, w]`.
+            let g = values(co * oh * ow, 35);
+            let dw_start = values(co * c * 9, 36);
+            let mut dw = dw_start.clone();
+            super::winograd::weight_grad((&g, co), input, &mut dw, scratch);
+            for (idx, got) in dw.iter().enumerate() {
+                let (a, b, k) = (idx / (9 * c), idx / 9 % c, idx % 9);
+                let mut e = dw_start[idx] as f64;
+                for i in 0..oh {
+                    for j in 0..ow {
+                        let gv = g[(a * oh + i) * ow + j] as f64;
+                        e += gv * x[(b * h + i + k / 3) * w + j + k % 3] as f64;
+                    }
+                }
+                let tol = 1e-4 * (1.0 + e.abs());
+                assert!((*got as f64 - e).abs() < tol, "dw {co} {c} {h}×{w} [{idx}]");
+            }
+        }
+    }
+
+    /// Winograd's register blocks do not change a value: the first output channels of a
+    /// wider correlation (another product block) and the first rows and columns of a
+    /// wider weight gradient are the bits of the narrower ones.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn winograd_blocks_do_not_change_the_bits() {
+        if !super::direct::available() {
+            return;
+        }
+        let (c, h, w) = (16, 11, 13);
+        let plane = (h - 2) * (w - 2);
+        let x = values(c * h * w, 37);
+        let wt = values(48 * 9 * c, 38);
+        let input = (&x[..], c, h, w);
+        let run = |co: usize| {
+            let mut out = vec![0.0; co * plane];
+            let u = super::winograd::filters(&wt[..co * 9 * c], c, co);
+            let add = Epilogue::Accumulate;
+            super::winograd::correlate(input, (&u, co), &mut out, &mut Vec::new(), add);
+            out
+        };
+        // 24 channels take the 12 × 8 block, 48 the 6 × 16 one.
+        assert_eq!(run(24), run(48)[..24 * plane]);
+        let xs = values(24 * h * w, 39);
+        let g = values(32 * plane, 40);
+        let grad = |na: usize, nb: usize| {
+            let mut dw = vec![0.0; na * nb * 9];
+            let frame = (&xs[..nb * h * w], nb, h, w);
+            super::winograd::weight_grad((&g[..na * plane], na), frame, &mut dw, &mut Vec::new());
+            dw
+        };
+        let (narrow, wide) = (grad(16, 16), grad(32, 24));
+        for a in 0..16 {
+            for b in 0..16 {
+                let (n, v) = ((a * 16 + b) * 9, (a * 24 + b) * 9);
+                assert_eq!(narrow[n..n + 9], wide[v..v + 9], "dw[{a}, {b}]");
+            }
+        }
+    }
+
+    /// Layers whose correlations take Winograd's form give the direct kernels' values
+    /// (forward and every gradient, both kinds, within float rounding).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn winograd_layers_agree_with_the_direct_kernels() {
+        if !super::direct::available() {
+            return;
+        }
+        for kind in [ConvKind::Conv, ConvKind::Transposed] {
+            let layer = Conv3x3 {
+                kind,
+                channels_in: 16,
+                channels_out: 24,
+                height: 10,
+                width: 11,
+                slope: Some(0.3),
+            };
+            let frames = 5;
+            let x = values(frames * layer.in_len(), 41);
+            let w = values(layer.weight_len(), 42);
+            let b = values(layer.channels_out, 43);
+            let dy = values(frames * layer.out_len(), 44);
+            let run = |path| {
+                let y = layer.forward_on(frames, (&x, &w, &b), path);
+                let g = layer.backward_on(frames, (&x, &w, &y, &dy), true, path);
+                (y, g)
+            };
+            let ((y, g), (ye, ge)) = (run(Path::Winograd), run(Path::Direct));
+            let close = |a: &[f32], e: &[f32], what: &str| {
+                let scale = e.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                for (a, e) in a.iter().zip(e) {
+                    assert!((a - e).abs() <= 1e-5 * scale, "{kind:?} {what}: {a} vs {e}");
+                }
+            };
+            close(&y, &ye, "y");
+            close(&g.input, &ge.input, "dx");
+            close(&g.weight, &ge.weight, "dw");
+            close(&g.bias, &ge.bias, "db");
         }
     }
 }
