@@ -2,7 +2,8 @@
 //! checkpoint chosen by closed-loop trials being the one evaluated, resuming a
 //! finished output directory without redoing any stage, refusing one begun with another
 //! profile, trainings run side by side giving the same checkpoints as one after another,
-//! and the tasks of one invocation sharing the workers without changing each other's runs.
+//! the tasks of one invocation sharing the workers without changing each other's runs,
+//! and a directory or a job in use refused.
 
 #![allow(clippy::unwrap_used)]
 
@@ -541,6 +542,55 @@ fn jobs_run_one_by_one_give_the_local_launchers_results() {
             .any(|l| l.contains("train: done"))
     );
     assert_eq!(std::fs::read(&record).unwrap(), before);
+}
+
+/// Regression: two local launchers started on one directory ran the same jobs into the
+/// same files (the second's fresh start deleted the first's demonstrations under its
+/// trainings). A second command on a directory in use, and a job already running
+/// elsewhere, are refused, naming the lock, and change nothing; once the holder ends,
+/// both run.
+#[test]
+fn a_directory_or_a_job_in_use_is_refused() {
+    use dpl_testbed::pipeline::reproduce::plan::{Plan, lock_path, record_path};
+    use dpl_testbed::pipeline::reproduce::{LOCK_FILE, run_job};
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("busy");
+    let plan_only = || ReproduceOptions {
+        launcher: Launcher::Plan,
+        ..smoke_options(&out)
+    };
+    reproduce(&plan_only()).unwrap();
+    // Another holder of the lock, as far as flock(2) is concerned: another open file.
+    let holder = std::fs::File::open(out.join(LOCK_FILE)).unwrap();
+    holder.lock().unwrap();
+    let before = common::files(&out);
+    let refused = reproduce(&plan_only()).unwrap_err().to_string();
+    for needle in ["running in another process", LOCK_FILE] {
+        assert!(refused.contains(needle), "`{needle}` not in: {refused}");
+    }
+    assert!(before == common::files(&out), "the refusal changed files");
+    drop(holder);
+    reproduce(&plan_only()).unwrap();
+    let plan = Plan::read(&out).unwrap().unwrap();
+    let job = plan.job("demos/0").unwrap();
+    let path = lock_path(&out, job);
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let holder = std::fs::File::create(&path).unwrap();
+    holder.lock().unwrap();
+    let quiet = |_: &str| {};
+    let refused = run_job(&out, "demos/0", None, &quiet)
+        .unwrap_err()
+        .to_string();
+    for needle in ["job demos/0", "running in another process"] {
+        assert!(refused.contains(needle), "`{needle}` not in: {refused}");
+    }
+    assert!(
+        !record_path(&out, job).exists(),
+        "the refused job wrote its record"
+    );
+    drop(holder);
+    run_job(&out, "demos/0", None, &quiet).unwrap();
+    assert!(record_path(&out, job).exists());
 }
 
 /// `--launcher k8s` writes manifests only: every one parses as YAML with the fields

@@ -170,6 +170,9 @@ impl<'a> Pipeline<'a> {
     /// Runs `job` (of this plan); a job whose outputs are there already does nothing.
     /// After work, its timing record is written.
     pub(super) fn run(&self, job: &Job) -> Result<(), Error> {
+        // Held to the end of the job: the same job started elsewhere meanwhile is refused.
+        let what = format!("job {} of {}", job.id, self.out.display());
+        let _lock = super::hold_lock(&super::plan::lock_path(&self.out, job), &what)?;
         let started = std::time::SystemTime::now();
         let clock = std::time::Instant::now();
         let worked = match job.stage {

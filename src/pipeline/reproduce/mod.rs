@@ -143,6 +143,34 @@ impl ReproduceOptions {
 /// The file recording what an output directory was begun with.
 pub const STAMP_FILE: &str = "reproduce.json";
 
+/// The file a planning command (`dpl reproduce --out DIR` with any launcher) locks in DIR
+/// while it runs: a second one on the same directory is refused instead of running the
+/// same jobs into the same files. The lock goes with the process, however it ends.
+pub const LOCK_FILE: &str = "reproduce.lock";
+
+/// An exclusive lock on `path` (created if absent), held until the returned file is
+/// dropped or the process ends; `what` names the holder's work in the refusal.
+fn hold_lock(path: &Path, what: &str) -> Result<std::fs::File, Error> {
+    use crate::WithPath;
+    if let Some(dir) = path.parent() {
+        create_dir(dir)?;
+    }
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(path)
+        .with_path(path)?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => Err(Error::Run(format!(
+            "{what} is running in another process ({} is locked): wait for it to end or stop it, then run this again",
+            path.display()
+        ))),
+        Err(std::fs::TryLockError::Error(e)) => Err(e).with_path(path),
+    }
+}
+
 /// Refuses an output directory begun with other settings, and records the settings in a
 /// new one. A directory from before the stamp existed is judged by its `results.json`.
 fn claim_output(out: &Path, profile: Profile, settings: &ProfileSettings) -> Result<(), Error> {
@@ -281,6 +309,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<String, Error> {
         slurm::check_installed(s)?;
     }
     claim_output(out, options.profile, &plan.settings)?;
+    let what = format!("a `dpl reproduce` on {}", out.display());
+    let _lock = hold_lock(&out.join(LOCK_FILE), &what)?;
     plan.write(out)?;
     match &options.launcher {
         Launcher::Local { workers, exe } => launch_local(&plan, options, *workers, exe.as_deref()),

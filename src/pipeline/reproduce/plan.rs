@@ -324,6 +324,13 @@ pub fn record_path(out: &Path, job: &Job) -> PathBuf {
         .join(format!("{}.json", job.name.replace('/', "-")))
 }
 
+/// The lock a job's process holds while it runs (`dpl reproduce --out DIR --job ID`): the
+/// same job started twice (a second launcher, a requeued array element) is refused.
+/// Beside its timing record: `out/jobs/<stage>/<name with / as ->.lock`.
+pub fn lock_path(out: &Path, job: &Job) -> PathBuf {
+    record_path(out, job).with_extension("lock")
+}
+
 fn job(
     stage: Stage,
     index: usize,
