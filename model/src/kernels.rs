@@ -446,7 +446,7 @@ enum Path {
     #[cfg_attr(any(not(target_arch = "x86_64"), not(test)), allow(dead_code))]
     Direct,
     /// Winograd F(2×2, 3×3) ([`winograd`]) where both channel counts are multiples of
-    /// eight, the direct kernels otherwise (AVX2 + FMA).
+    /// eight and at least 16, the direct kernels otherwise (AVX2 + FMA).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     Winograd,
     /// im2col + `gemm`.
@@ -496,9 +496,10 @@ fn leaky(values: &mut [f32], slope: Option<f32>) {
 }
 
 /// Valid 3×3 correlation of `x` `[c, h, w]` into `out` `[co, (h − 2)(w − 2)]`: the sums
-/// `W[co, 9c] · im2col(x)` for row-major weights, finished as `epilogue` says; on AVX2 +
-/// FMA the direct kernel ([`direct`], the epilogue fused into its last pass), elsewhere
-/// im2col + `gemm`.
+/// `W[co, 9c] · im2col(x)` for row-major weights (and their Winograd transform, where
+/// the caller made it once for its frames), finished as `epilogue` says; on AVX2 + FMA
+/// Winograd's kernel where [`winograd::applies`] and the direct kernel ([`direct`])
+/// elsewhere, the epilogue fused into their last pass; on other CPUs im2col + `gemm`.
 fn correlate(
     (x, channels, h, w): (&[f32], usize, usize, usize),
     (weights, transformed): (Mat<'_>, Option<&[f32]>),
@@ -560,8 +561,9 @@ fn correlate_im2col(
 }
 
 /// The weight gradient of [`correlate`]: `dw[co, 9c] += g[co, P] · im2col(x)ᵀ`, where `g`
-/// is the gradient at the `(h − 2)(w − 2)` output positions. On AVX2 + FMA the direct
-/// kernel ([`direct`]), elsewhere im2col + `gemm`.
+/// is the gradient at the `(h − 2)(w − 2)` output positions. On AVX2 + FMA Winograd's
+/// kernel where [`winograd::applies`] and the direct one ([`direct`]) elsewhere, on
+/// other CPUs im2col + `gemm`.
 fn correlate_weight_grad(
     (x, channels, h, w): (&[f32], usize, usize, usize),
     g: &[f32],
