@@ -1033,6 +1033,45 @@ mod tests {
         }
     }
 
+    /// A valid correlation's output `(o, i, j)` by its definition, in f64: `Σ_{ch, k}
+    /// wt[o, ch, k] · x[ch, i + k / 3, j + k % 3]` for `x` `[c, h, w]`, `wt` `[co, c, 9]`.
+    #[cfg(target_arch = "x86_64")]
+    fn correlation_at(
+        x: &[f32],
+        wt: &[f32],
+        (c, h, w): (usize, usize, usize),
+        (o, i, j): (usize, usize, usize),
+    ) -> f64 {
+        let mut e = 0.0f64;
+        for ch in 0..c {
+            for k in 0..9 {
+                let xv = x[(ch * h + i + k / 3) * w + j + k % 3] as f64;
+                e += wt[(o * c + ch) * 9 + k] as f64 * xv;
+            }
+        }
+        e
+    }
+
+    /// A weight gradient's `(a, b, k)` by its definition, in f64: `Σᵢⱼ g[a, i, j] · x[b,
+    /// i + k / 3, j + k % 3]` for `x` `[·, h, w]` and `g` `[·, h − 2, w − 2]`.
+    #[cfg(target_arch = "x86_64")]
+    fn weight_grad_at(
+        g: &[f32],
+        x: &[f32],
+        (h, w): (usize, usize),
+        (a, b, k): (usize, usize, usize),
+    ) -> f64 {
+        let (oh, ow) = (h - 2, w - 2);
+        let mut e = 0.0f64;
+        for i in 0..oh {
+            for j in 0..ow {
+                let gv = g[(a * oh + i) * ow + j] as f64;
+                e += gv * x[(b * h + i + k / 3) * w + j + k % 3] as f64;
+            }
+        }
+        e
+    }
+
     /// Shapes for the direct kernels: rows that end inside and at a vector of eight, one,
     /// two and three vectors of 24 per row, channel blocks of four and a remainder, and a
     /// 3×3 frame (no vector at all).
@@ -1071,13 +1110,8 @@ mod tests {
             for o in 0..co {
                 for p in 0..oh * ow {
                     let (i, j) = (p / ow, p % ow);
-                    let mut e = start[o * oh * ow + p] as f64;
-                    for ch in 0..c {
-                        for k in 0..9 {
-                            let xv = x[(ch * h + i + k / 3) * w + j + k % 3] as f64;
-                            e += wt[(o * c + ch) * 9 + k] as f64 * xv;
-                        }
-                    }
+                    let e = start[o * oh * ow + p] as f64
+                        + correlation_at(&x, &wt, (c, h, w), (o, i, j));
                     let idx = o * oh * ow + p;
                     let tol = 1e-4 * (1.0 + e.abs());
                     assert!(
@@ -1113,14 +1147,8 @@ mod tests {
             for a in 0..na {
                 for b in 0..nb {
                     for k in 0..9 {
-                        let (ki, kj) = (k / 3, k % 3);
-                        let mut e = start[(a * nb + b) * 9 + k] as f64;
-                        for i in 0..oh {
-                            for j in 0..ow {
-                                let gv = g[(a * oh + i) * ow + j] as f64;
-                                e += gv * x[(b * h + i + ki) * w + j + kj] as f64;
-                            }
-                        }
+                        let e = start[(a * nb + b) * 9 + k] as f64
+                            + weight_grad_at(&g, &x, (h, w), (a, b, k));
                         let idx = (a * nb + b) * 9 + k;
                         let tol = 1e-4 * (1.0 + e.abs());
                         assert!(
@@ -1296,16 +1324,10 @@ mod tests {
             super::winograd::correlate(input, (&u, co), &mut sums, scratch, Epilogue::Accumulate);
             let leaky = Epilogue::BiasLeaky(&bias, Some(0.3));
             super::winograd::correlate(input, (&u, co), &mut activated, scratch, leaky);
-            for o in 0..co {
+            for (o, b) in bias.iter().enumerate() {
                 for p in 0..oh * ow {
                     let (i, j) = (p / ow, p % ow);
-                    let mut e = 0.0f64;
-                    for ch in 0..c {
-                        for k in 0..9 {
-                            let xv = x[(ch * h + i + k / 3) * w + j + k % 3] as f64;
-                            e += wt[(o * c + ch) * 9 + k] as f64 * xv;
-                        }
-                    }
+                    let e = correlation_at(&x, &wt, (c, h, w), (o, i, j));
                     let idx = o * oh * ow + p;
                     let tol = 1e-4 * (1.0 + e.abs());
                     let accumulated = start[idx] as f64 + e;
@@ -1313,7 +1335,7 @@ mod tests {
                         (sums[idx] as f64 - accumulated).abs() < tol,
                         "{co} {c} {h}×{w}"
                     );
-                    let z = bias[o] as f64 + e;
+                    let z = *b as f64 + e;
                     let expected = if z < 0.0 { 0.3 * z } else { z };
                     let got = activated[idx] as f64;
                     assert!((got - expected).abs() < tol, "{co} {c} {h}×{w} [{idx}]");
@@ -1326,13 +1348,7 @@ mod tests {
             super::winograd::weight_grad((&g, co), input, &mut dw, scratch);
             for (idx, got) in dw.iter().enumerate() {
                 let (a, b, k) = (idx / (9 * c), idx / 9 % c, idx % 9);
-                let mut e = dw_start[idx] as f64;
-                for i in 0..oh {
-                    for j in 0..ow {
-                        let gv = g[(a * oh + i) * ow + j] as f64;
-                        e += gv * x[(b * h + i + k / 3) * w + j + k % 3] as f64;
-                    }
-                }
+                let e = dw_start[idx] as f64 + weight_grad_at(&g, &x, (h, w), (a, b, k));
                 let tol = 1e-4 * (1.0 + e.abs());
                 assert!((*got as f64 - e).abs() < tol, "dw {co} {c} {h}×{w} [{idx}]");
             }

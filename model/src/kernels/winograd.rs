@@ -421,41 +421,45 @@ unsafe fn products(v: &[f32], u: &[f32], (n, c, co): (usize, usize, usize), m: &
         let v = &v[xi * TILE_BLOCK * c..];
         let u = &u[xi * c * co..];
         let m = &mut m[xi * TILE_BLOCK * co..];
-        if co.is_multiple_of(16) {
-            for r0 in (0..n).step_by(6) {
-                for o0 in (0..co).step_by(16) {
-                    let a = Operand {
-                        data: &v[r0 * c..],
-                        row: c,
-                        step: 1,
-                    };
-                    let b = Operand {
-                        data: &u[o0..],
-                        row: 0,
-                        step: co,
-                    };
-                    // SAFETY: rows r0..r0 + 6 ≤ TILE_BLOCK of v and m, columns o0..o0 + 16
-                    // ≤ co of u and m, c steps of each (asserted sizes).
-                    unsafe { block::<6, 2>(a, b, c, (&mut m[r0 * co + o0..], co), false) };
-                }
+        // SAFETY: AVX2 and FMA are present and the sizes hold (this function's contract).
+        unsafe {
+            if co.is_multiple_of(16) {
+                position_products::<6, 2>(v, u, (n, c, co), m);
+            } else {
+                position_products::<12, 1>(v, u, (n, c, co), m);
             }
-        } else {
-            for r0 in (0..n).step_by(12) {
-                for o0 in (0..co).step_by(8) {
-                    let a = Operand {
-                        data: &v[r0 * c..],
-                        row: c,
-                        step: 1,
-                    };
-                    let b = Operand {
-                        data: &u[o0..],
-                        row: 0,
-                        step: co,
-                    };
-                    // SAFETY: as above, with 12 rows and 8 columns.
-                    unsafe { block::<12, 1>(a, b, c, (&mut m[r0 * co + o0..], co), false) };
-                }
-            }
+        }
+    }
+}
+
+/// [`products`] at one transformed position, in blocks of `R` tiles × `8 · V` channels
+/// (`R` dividing `TILE_BLOCK`, `8 · V` dividing `co`).
+///
+/// # Safety
+/// AVX2 and FMA must be present; `v` `[TILE_BLOCK, c]`, `u` `[c, co]` and `m`
+/// `[TILE_BLOCK, co]` in size.
+#[target_feature(enable = "avx2,fma")]
+unsafe fn position_products<const R: usize, const V: usize>(
+    v: &[f32],
+    u: &[f32],
+    (n, c, co): (usize, usize, usize),
+    m: &mut [f32],
+) {
+    for r0 in (0..n).step_by(R) {
+        for o0 in (0..co).step_by(8 * V) {
+            let a = Operand {
+                data: &v[r0 * c..],
+                row: c,
+                step: 1,
+            };
+            let b = Operand {
+                data: &u[o0..],
+                row: 0,
+                step: co,
+            };
+            // SAFETY: rows r0..r0 + R ≤ TILE_BLOCK of v and m, columns o0..o0 + 8 · V ≤
+            // co of u and m, c steps of each (the contract's sizes).
+            unsafe { block::<R, V>(a, b, c, (&mut m[r0 * co + o0..], co), false) };
         }
     }
 }
