@@ -619,7 +619,14 @@ fn finish(
                 let sums = transpose(std::array::from_fn(|l| load(yt, row(j0 + l))));
                 for (r, s) in sums.into_iter().enumerate() {
                     let at = (o0 + r) * plane + i * ow + j0;
-                    let previous = load(out, at);
+                    // The bias epilogue overwrites: the outputs are read only to be kept
+                    // (the tail's lanes before `ow − 8`) or accumulated onto.
+                    let reads = mask.is_some() || matches!(epilogue, Epilogue::Accumulate);
+                    let previous = if reads {
+                        load(out, at)
+                    } else {
+                        _mm256_setzero_ps()
+                    };
                     let value = finished_vector(previous, s, o0 + r, epilogue);
                     let value = mask.map_or(value, |m| _mm256_blendv_ps(previous, value, m));
                     store(out, at, value);
