@@ -483,33 +483,45 @@ unsafe fn gradient_products(
         let gv = &gv[xi * TILE_BLOCK * na..];
         let v = &v[xi * TILE_BLOCK * nb..];
         let p = &mut p[xi * na * nb..];
-        for a0 in (0..na).step_by(4) {
-            let a = Operand {
-                data: &gv[a0..],
-                row: 1,
-                step: na,
-            };
+        // SAFETY: AVX2 and FMA are present and the sizes hold (this function's contract).
+        unsafe {
             if nb.is_multiple_of(16) {
-                for b0 in (0..nb).step_by(16) {
-                    let b = Operand {
-                        data: &v[b0..],
-                        row: 0,
-                        step: nb,
-                    };
-                    // SAFETY: rows a0..a0 + 4 ≤ na, columns b0..b0 + 16 ≤ nb, n steps.
-                    unsafe { block::<4, 2>(a, b, n, (&mut p[a0 * nb + b0..], nb), true) };
-                }
+                position_gradient_products::<2>(gv, v, (n, na, nb), p);
             } else {
-                for b0 in (0..nb).step_by(8) {
-                    let b = Operand {
-                        data: &v[b0..],
-                        row: 0,
-                        step: nb,
-                    };
-                    // SAFETY: as above, with 8 columns.
-                    unsafe { block::<4, 1>(a, b, n, (&mut p[a0 * nb + b0..], nb), true) };
-                }
+                position_gradient_products::<1>(gv, v, (n, na, nb), p);
             }
+        }
+    }
+}
+
+/// [`gradient_products`] at one transformed position, in blocks of 4 rows × `8 · V`
+/// columns (`8 · V` dividing `nb`).
+///
+/// # Safety
+/// AVX2 and FMA must be present; `gv` `[TILE_BLOCK, na]`, `v` `[TILE_BLOCK, nb]` and `p`
+/// `[na, nb]` in size, `na` a multiple of 4, `n ≤ TILE_BLOCK`.
+#[target_feature(enable = "avx2,fma")]
+unsafe fn position_gradient_products<const V: usize>(
+    gv: &[f32],
+    v: &[f32],
+    (n, na, nb): (usize, usize, usize),
+    p: &mut [f32],
+) {
+    for a0 in (0..na).step_by(4) {
+        let a = Operand {
+            data: &gv[a0..],
+            row: 1,
+            step: na,
+        };
+        for b0 in (0..nb).step_by(8 * V) {
+            let b = Operand {
+                data: &v[b0..],
+                row: 0,
+                step: nb,
+            };
+            // SAFETY: rows a0..a0 + 4 ≤ na, columns b0..b0 + 8 · V ≤ nb, n steps (the
+            // contract's sizes).
+            unsafe { block::<4, V>(a, b, n, (&mut p[a0 * nb + b0..], nb), true) };
         }
     }
 }
