@@ -75,6 +75,7 @@ fn train_resume_predict_and_bad_input() {
     // Training again into the same directory needs --resume.
     fails(&args, &["already holds a run", "--resume"]);
     resume_one_epoch(&data, &run);
+    validated_every_second_epoch(tmp.path(), &data);
     let pred = tmp.path().join("pred");
     predictions(&run, &data, &pred);
     bad_input(tmp.path(), &data, &pred);
@@ -163,6 +164,54 @@ fn resume_one_epoch(data: &Path, run: &Path) {
         ],
         &["1 checkpoint(s) to choose from", "--save-every"],
     );
+}
+
+/// `train.validate_every = 2` over 3 epochs: validation losses for epochs 2 and 3 (the
+/// last) only, and `model.ckpt` the validated epoch of the lower one, never epoch 1.
+fn validated_every_second_epoch(tmp: &Path, data: &Path) {
+    let run = tmp.join("every2");
+    let mut args = vec!["train", "--data", s(data), "--model", "i", "--out", s(&run)];
+    args.extend(["--epochs", "3", "--set", "train.batch_size=3"]);
+    ok(&with(&args, &["--set", "train.validate_every=2"]));
+    let csv = std::fs::read_to_string(run.join("loss.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let column = header.iter().position(|h| *h == "val_total").unwrap();
+    let validation: Vec<(usize, Option<f64>)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            (cells[0].parse().unwrap(), cells[column].parse().ok())
+        })
+        .collect();
+    let validated: Vec<usize> = validation
+        .iter()
+        .filter_map(|(e, v)| v.map(|_| *e))
+        .collect();
+    assert_eq!(validated, [2, 3], "{csv}");
+    let lowest = validation
+        .iter()
+        .filter_map(|(e, v)| v.map(|v| (v, *e)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap()
+        .1;
+    let model = dpl_model::Checkpoint::load(&run.join("model.ckpt")).unwrap();
+    assert_eq!(model.meta.epoch, lowest, "{csv}");
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(config.contains("validate_every = 2"), "{config}");
+    let zero = tmp.join("every0");
+    let mut args = vec![
+        "train",
+        "--data",
+        s(data),
+        "--out",
+        s(&zero),
+        "--epochs",
+        "1",
+    ];
+    args.extend(["--set", "train.validate_every=0"]);
+    fails(&args, &["validate_every", "at least 1"]);
+    assert!(!zero.join("last.ckpt").exists());
 }
 
 fn predictions(run: &Path, data: &Path, pred: &Path) {

@@ -51,6 +51,11 @@ pub struct TrainConfig {
     /// on burn-flex; burn's layers elsewhere) or `reference` (burn's layers everywhere).
     #[config(default = "Kernels::Fast")]
     pub kernels: Kernels,
+    /// Compute the validation loss every this many epochs and after the last one (1:
+    /// every epoch). The epochs in between have none: a run that keeps the checkpoint
+    /// of lowest validation loss chooses among the validated epochs only.
+    #[config(default = 1)]
+    pub validate_every: usize,
 }
 
 /// How the learning rate changes from epoch to epoch.
@@ -328,6 +333,9 @@ impl TrainConfig {
         if self.grad_clip < 0.0 {
             return bad("grad_clip", "must be ≥ 0");
         }
+        if self.validate_every == 0 {
+            return bad("validate_every", "must be at least 1 (1: every epoch)");
+        }
         let n = &self.noise;
         if [n.joint_noise, n.image_noise, n.brightness]
             .iter()
@@ -343,6 +351,19 @@ impl TrainConfig {
             return bad("loss", "loss weights must be finite and ≥ 0");
         }
         Ok(())
+    }
+
+    /// Whether epoch `epoch` (1-based) computes its validation loss: every
+    /// [`TrainConfig::validate_every`]-th epoch and the last.
+    ///
+    /// ```
+    /// use dpl_model::train::TrainConfig;
+    /// let c = TrainConfig::new().with_epochs(12).with_validate_every(5);
+    /// let validated: Vec<usize> = (1..=12).filter(|&e| c.validates(e)).collect();
+    /// assert_eq!(validated, [5, 10, 12]);
+    /// ```
+    pub fn validates(&self, epoch: usize) -> bool {
+        epoch.is_multiple_of(self.validate_every.max(1)) || epoch >= self.epochs
     }
 }
 
@@ -433,7 +454,8 @@ impl Trainer {
     }
 
     /// Runs one epoch over `train` (shuffled mini-batches, noisy inputs, one Adam step per
-    /// batch), then the clean loss on `validation`.
+    /// batch), then the clean loss on `validation` where the epoch validates
+    /// ([`TrainConfig::validates`]).
     pub fn run_epoch(
         &mut self,
         train: &Sequences,
@@ -497,8 +519,8 @@ impl Trainer {
         }
         let started = std::time::Instant::now();
         let validation = match validation {
-            Some(v) => Some(self.evaluate(v)?),
-            None => None,
+            Some(v) if self.config.validates(epoch) => Some(self.evaluate(v)?),
+            _ => None,
         };
         times.validation = started.elapsed().as_secs_f64();
         let entry = EpochLog {

@@ -50,9 +50,12 @@ fn a_checkpoint_without_a_newer_training_setting_loads_with_its_default() {
     let old = with_metadata(&bytes, |meta| {
         let train = meta["train"].as_object_mut().unwrap();
         assert!(train.remove("lr_schedule").is_some());
+        assert!(train.remove("validate_every").is_some());
     });
     let ckpt = Checkpoint::from_bytes(&old, Path::new("old.ckpt")).unwrap();
     assert_eq!(ckpt.meta.train.lr_schedule, LrSchedule::Constant);
+    // Runs from before the validation cadence validated every epoch.
+    assert_eq!(ckpt.meta.train.validate_every, 1);
     assert_eq!(
         ckpt.meta.train.learning_rate, 2e-3,
         "the stored settings are kept"

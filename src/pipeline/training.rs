@@ -176,10 +176,22 @@ pub fn plot_losses(history: &[EpochLog], title: &str, path: &Path) -> Result<(),
     Ok(dpl_sim::render::save_png(&plot.render(640, 400)?, path)?)
 }
 
-fn best_of(history: &[EpochLog]) -> (f64, usize) {
+/// The loss that ranks an epoch for `model.ckpt`: its validation loss, or its training
+/// loss in a run without a validation split; none for an epoch of a run with one that
+/// skipped its validation ([`dpl_model::train::TrainConfig::validate_every`]), so such an
+/// epoch never becomes `model.ckpt`.
+fn ranking_loss(log: &EpochLog, validated: bool) -> Option<f64> {
+    match log.validation {
+        Some(v) => Some(v.total),
+        None => (!validated).then_some(log.train.total),
+    }
+}
+
+/// The lowest ranking loss of `history` and its epoch (`(∞, 0)` when no epoch has one).
+fn best_of(history: &[EpochLog], validated: bool) -> (f64, usize) {
     history
         .iter()
-        .map(|h| (h.validation.map_or(h.train.total, |v| v.total), h.epoch))
+        .filter_map(|h| ranking_loss(h, validated).map(|l| (l, h.epoch)))
         .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a })
 }
 
@@ -219,7 +231,8 @@ pub fn train(
     };
     create_dir(dir)?;
     start_run_files(dir, &trainer, modality)?;
-    let mut best = best_of(trainer.history());
+    let validated = validation.is_some();
+    let mut best = best_of(trainer.history(), validated);
     let epochs = trainer.config().epochs;
     let started = Instant::now();
     let mut trained_epochs = 0usize;
@@ -233,7 +246,15 @@ pub fn train(
         let seconds = t0.elapsed().as_secs_f64();
         trained_epochs += 1;
         append_line(&dir.join(LOSS_CSV), &csv_row(&log, seconds))?;
-        save_epoch(dir, &trainer, &task, &log, options.save_every, &mut best)?;
+        let score = ranking_loss(&log, validated);
+        save_epoch(
+            dir,
+            &trainer,
+            &task,
+            (&log, score),
+            options.save_every,
+            &mut best,
+        )?;
         progress(Progress {
             log,
             epochs,
@@ -326,22 +347,22 @@ fn start_run_files(dir: &Path, trainer: &Trainer, modality: Modality) -> Result<
     write_file(&dir.join(LOSS_CSV), csv.as_bytes())
 }
 
-/// After an epoch: `model.ckpt` when the loss improved (or none exists), the epoch's
-/// snapshot every `save_every` epochs, and always `last.ckpt`.
+/// After an epoch whose ranking loss is `score` ([`ranking_loss`]): `model.ckpt` when it
+/// improved (or none exists yet), the epoch's snapshot every `save_every` epochs, and
+/// always `last.ckpt`.
 fn save_epoch(
     dir: &Path,
     trainer: &Trainer,
     task: &TaskMetadata,
-    log: &EpochLog,
+    (log, score): (&EpochLog, Option<f64>),
     save_every: usize,
     best: &mut (f64, usize),
 ) -> Result<(), Error> {
-    let score = log.validation.map_or(log.train.total, |v| v.total);
-    let improved = score < best.0 || !dir.join(MODEL_FILE).exists();
+    let improved = score.is_some_and(|s| s < best.0 || !dir.join(MODEL_FILE).exists());
     let snapshot = save_every > 0 && log.epoch.is_multiple_of(save_every);
     if improved || snapshot {
         let model = Checkpoint::from_trainer(trainer, task, false)?;
-        if improved {
+        if let (true, Some(score)) = (improved, score) {
             *best = (score.min(best.0), log.epoch);
             model.save(&dir.join(MODEL_FILE))?;
         }
@@ -351,4 +372,44 @@ fn save_epoch(
     }
     Checkpoint::from_trainer(trainer, task, true)?.save(&dir.join(LAST_FILE))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dpl_model::train::LossLog;
+
+    fn epoch(epoch: usize, train: f64, validation: Option<f64>) -> EpochLog {
+        let log = |total| LossLog {
+            total,
+            ..LossLog::default()
+        };
+        EpochLog {
+            epoch,
+            steps: epoch,
+            train: log(train),
+            validation: validation.map(log),
+        }
+    }
+
+    /// An epoch that skipped its validation in a run with a validation split is no
+    /// candidate for `model.ckpt`, however low its training loss: training and validation
+    /// losses are not compared.
+    #[test]
+    fn only_validated_epochs_rank_where_the_run_validates() {
+        let history = [
+            epoch(1, 0.1, None),
+            epoch(2, 0.5, Some(2.0)),
+            epoch(3, 0.05, None),
+            epoch(4, 0.4, Some(1.5)),
+        ];
+        assert_eq!(best_of(&history, true), (1.5, 4));
+        assert_eq!(ranking_loss(&history[0], true), None);
+        // Without a validation split every epoch ranks by its training loss.
+        let unsplit: Vec<EpochLog> = [(1, 0.3), (2, 0.05), (3, 0.2)]
+            .map(|(e, t)| epoch(e, t, None))
+            .to_vec();
+        assert_eq!(best_of(&unsplit, false), (0.05, 2));
+        assert_eq!(best_of(&history[..1], true), (f64::INFINITY, 0));
+    }
 }

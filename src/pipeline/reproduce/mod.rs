@@ -442,5 +442,21 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(refused.contains("blend_in 0 → 5"), "{refused}");
+        // A quick directory from before the validation cadence validated every epoch;
+        // smoke still does, so its old directories are taken as they are.
+        let quick = Profile::Quick.settings();
+        let mut older = serde_json::to_value(quick).unwrap();
+        older.as_object_mut().unwrap().remove("validate_every");
+        let stamp = serde_json::json!({ "profile": "quick", "settings": older });
+        std::fs::write(&path, stamp.to_string()).unwrap();
+        let refused = claim_output(dir.path(), Profile::Quick, &quick)
+            .unwrap_err()
+            .to_string();
+        assert!(refused.contains("validate_every 1 → 5"), "{refused}");
+        let mut older = serde_json::to_value(settings).unwrap();
+        older.as_object_mut().unwrap().remove("validate_every");
+        let stamp = serde_json::json!({ "profile": "smoke", "settings": older });
+        std::fs::write(&path, stamp.to_string()).unwrap();
+        claim_output(dir.path(), Profile::Smoke, &settings).unwrap();
     }
 }

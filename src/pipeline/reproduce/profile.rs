@@ -12,10 +12,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Profile {
-    /// For a 2-core CPU machine: 32×32 images, 50 epochs, the checkpoint of epochs 35, 40,
-    /// 45 or 50 chosen by 8 closed-loop trials, 36 trials per task × model, each trial's first
-    /// [`BLEND_IN`] commands blended in from the measured pose (about 19 minutes for the
-    /// three tasks on a 2-core AMD EPYC; docs/performance.md). Two settings differ from
+    /// For a 2-core CPU machine: 32×32 images, 50 epochs (the validation loss every 5th),
+    /// the checkpoint of epochs 35, 40, 45 or 50 chosen by 8 closed-loop trials, 36 trials
+    /// per task × model, each trial's first [`BLEND_IN`] commands blended in from the
+    /// measured pose (about 16½ minutes for the three tasks on a 2-core AMD EPYC;
+    /// docs/performance.md). Two settings differ from
     /// Table I / eipl because they matter in so short a training (measured for (iii), drawer, 36 trials, training seeds 0 and 1):
     /// a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs: 16 and 10
     /// successes against 11 and 0), and the learning rate decayed on a cosine instead of
@@ -69,6 +70,12 @@ pub struct ProfileSettings {
     pub select_from: usize,
     /// Selection trials per candidate.
     pub select_trials: usize,
+    /// The validation loss every this many epochs and after the last (`train.validate_every`;
+    /// 1: every epoch). `model.ckpt`, the lowest of them, is a selection candidate only
+    /// where its epoch is not already a snapshot's. Absent in directories begun before it
+    /// existed, which validated every epoch and read 1.
+    #[serde(default = "every_epoch")]
+    pub validate_every: usize,
     /// Blend each trial's first this many commands in from the measured pose, in the
     /// selection's and the test's trials and the 10 Hz replay's alike (`dpl eval
     /// --blend-in`); 0: off. Absent in directories begun before it existed, which read 0
@@ -83,6 +90,10 @@ pub struct ProfileSettings {
     /// result. Absent in directories begun before it existed, which were all test.
     #[serde(default = "test_family")]
     pub placements: Family,
+}
+
+fn every_epoch() -> usize {
+    1
 }
 
 fn test_family() -> Family {
@@ -105,6 +116,7 @@ impl Profile {
                 select_every: 5,
                 select_from: 35,
                 select_trials: 8,
+                validate_every: 5,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
                 placements: Family::Test,
@@ -125,6 +137,7 @@ impl Profile {
                 select_every: 100,
                 select_from: 500,
                 select_trials: 12,
+                validate_every: 10,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
                 placements: Family::Test,
@@ -141,6 +154,7 @@ impl Profile {
                 select_every: 1,
                 select_from: 1,
                 select_trials: 1,
+                validate_every: 1,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
                 placements: Family::Test,
@@ -224,6 +238,7 @@ impl ProfileSettings {
             format!("train.learning_rate={}", self.learning_rate),
             format!("model.temperature={}", self.temperature),
             format!("train.lr_schedule={}", self.lr_schedule.name()),
+            format!("train.validate_every={}", self.validate_every),
         ]
     }
 
@@ -276,7 +291,7 @@ impl ProfileSettings {
     }
 
     /// Refuses settings no run could have: no demonstrations to train on, an image side
-    /// outside 8–256 px, no epoch, batch or trial, a rate or temperature that is not a
+    /// outside 8–256 px, no epoch, batch, trial or validation cadence, a rate or temperature that is not a
     /// positive number, a selection window that holds fewer than two candidates.
     pub fn check(&self) -> Result<(), Error> {
         let bad = |what: &str| Err(Error::Run(format!("profile settings: {what}")));
@@ -290,6 +305,7 @@ impl ProfileSettings {
             ("epochs", self.epochs),
             ("batch_size", self.batch_size),
             ("trials", self.trials),
+            ("validate_every", self.validate_every),
         ] {
             if v == 0 {
                 return bad(&format!("{name} = 0 (at least 1)"));
@@ -328,6 +344,7 @@ impl ProfileSettings {
             demos: c.demos,
             image_size: c.image_size,
             epochs: scaled(self.epochs),
+            validate_every: scaled(self.validate_every),
             ..*self
         };
         if self.select_every > 0 {

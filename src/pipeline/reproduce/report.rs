@@ -312,12 +312,21 @@ fn study_banner(r: &mut String, input: &ReportInput<'_>) {
     );
 }
 
+/// "every epoch" or "every N epochs and after the last".
+fn validation_cadence(every: usize) -> String {
+    if every <= 1 {
+        "every epoch".into()
+    } else {
+        format!("every {every} epochs and after the last")
+    }
+}
+
 fn preamble(r: &mut String, input: &ReportInput<'_>) {
     let s = input.settings;
     let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", input.profile);
     let _ = writeln!(
         r,
-        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {} schedule, soft-argmax temperature {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
+        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {} schedule, soft-argmax temperature {}, the validation loss {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
         s.demos,
         s.image_size,
         s.image_size,
@@ -326,6 +335,7 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         s.learning_rate,
         s.lr_schedule.name(),
         s.temperature,
+        validation_cadence(s.validate_every),
         s.trials,
         input.seeds,
         input.wall
@@ -376,7 +386,7 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
     if s.select_every > 0 {
         let _ = writeln!(
             r,
-            "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept every {} epochs from epoch {} on (and the lowest-validation-loss `model.ckpt`), the one with the most successes in {} selection trials, ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
+            "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept every {} epochs from epoch {} on (and the lowest-validation-loss `model.ckpt` where no snapshot has its epoch), the one with the most successes in {} selection trials, ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
             s.select_every, s.select_from, s.select_trials
         );
     }
