@@ -410,18 +410,28 @@ pub fn run_job(
 mod tests {
     use super::*;
 
+    /// Stamps `dir` as `profile`'s with `settings` less `field` (a record from before the
+    /// field existed), then claims it for `profile` with `settings`.
+    fn claim_stamped_without(
+        dir: &Path,
+        profile: Profile,
+        settings: &ProfileSettings,
+        field: &str,
+    ) -> Result<(), Error> {
+        let mut old = serde_json::to_value(settings).unwrap();
+        old.as_object_mut().unwrap().remove(field);
+        let stamp = serde_json::json!({ "profile": profile.name(), "settings": old });
+        std::fs::write(dir.join(STAMP_FILE), stamp.to_string()).unwrap();
+        claim_output(dir, profile, settings)
+    }
+
     /// Regression: a directory stamped before `placements` existed (so at the test
     /// placements) is resumed by the same profile, and still refused by a study.
     #[test]
     fn a_stamp_from_before_the_placements_field_is_read_as_test() {
         let dir = tempfile::tempdir().unwrap();
         let settings = Profile::Smoke.settings();
-        let mut old = serde_json::to_value(settings).unwrap();
-        old.as_object_mut().unwrap().remove("placements");
-        let stamp = serde_json::json!({ "profile": "smoke", "settings": old });
-        let path = dir.path().join(STAMP_FILE);
-        std::fs::write(&path, stamp.to_string()).unwrap();
-        claim_output(dir.path(), Profile::Smoke, &settings).unwrap();
+        claim_stamped_without(dir.path(), Profile::Smoke, &settings, "placements").unwrap();
         let study = ProfileSettings {
             placements: Family::Development,
             ..settings
@@ -434,29 +444,17 @@ mod tests {
             "{refused}"
         );
         // A field the old record lacks and whose default differs is still a difference.
-        let mut older = serde_json::to_value(settings).unwrap();
-        older.as_object_mut().unwrap().remove("blend_in");
-        let stamp = serde_json::json!({ "profile": "smoke", "settings": older });
-        std::fs::write(&path, stamp.to_string()).unwrap();
-        let refused = claim_output(dir.path(), Profile::Smoke, &settings)
+        let refused = claim_stamped_without(dir.path(), Profile::Smoke, &settings, "blend_in")
             .unwrap_err()
             .to_string();
         assert!(refused.contains("blend_in 0 → 5"), "{refused}");
         // A quick directory from before the validation cadence validated every epoch;
         // smoke still does, so its old directories are taken as they are.
         let quick = Profile::Quick.settings();
-        let mut older = serde_json::to_value(quick).unwrap();
-        older.as_object_mut().unwrap().remove("validate_every");
-        let stamp = serde_json::json!({ "profile": "quick", "settings": older });
-        std::fs::write(&path, stamp.to_string()).unwrap();
-        let refused = claim_output(dir.path(), Profile::Quick, &quick)
+        let refused = claim_stamped_without(dir.path(), Profile::Quick, &quick, "validate_every")
             .unwrap_err()
             .to_string();
         assert!(refused.contains("validate_every 1 → 5"), "{refused}");
-        let mut older = serde_json::to_value(settings).unwrap();
-        older.as_object_mut().unwrap().remove("validate_every");
-        let stamp = serde_json::json!({ "profile": "smoke", "settings": older });
-        std::fs::write(&path, stamp.to_string()).unwrap();
-        claim_output(dir.path(), Profile::Smoke, &settings).unwrap();
+        claim_stamped_without(dir.path(), Profile::Smoke, &settings, "validate_every").unwrap();
     }
 }
