@@ -291,8 +291,9 @@ impl ProfileSettings {
     }
 
     /// Refuses settings no run could have: no demonstrations to train on, an image side
-    /// outside 8–256 px, no epoch, batch, trial or validation cadence, a rate or temperature that is not a
-    /// positive number, a selection window that holds fewer than two candidates.
+    /// outside 8–256 px, no epoch, batch, trial or validation cadence, a rate or
+    /// temperature that is not a positive number, a selection window that holds fewer
+    /// than two candidates.
     pub fn check(&self) -> Result<(), Error> {
         let bad = |what: &str| Err(Error::Run(format!("profile settings: {what}")));
         if self.demos < MIN_DEMOS {
@@ -447,6 +448,7 @@ mod tests {
             ("epochs=-3", "epochs=-3"),
             ("lr_schedule=wobbly", "wobbly"),
             ("epochs=0", "epochs = 0"),
+            ("validate_every=0", "validate_every = 0"),
             ("temperature=0", "temperature = 0"),
             ("image_size=4", "image_size = 4"),
             ("demos=5", "demos = 5"),
