@@ -358,11 +358,11 @@ fn save_epoch(
     save_every: usize,
     best: &mut (f64, usize),
 ) -> Result<(), Error> {
-    let improved = score.is_some_and(|s| s < best.0 || !dir.join(MODEL_FILE).exists());
+    let improved = score.filter(|&s| s < best.0 || !dir.join(MODEL_FILE).exists());
     let snapshot = save_every > 0 && log.epoch.is_multiple_of(save_every);
-    if improved || snapshot {
+    if improved.is_some() || snapshot {
         let model = Checkpoint::from_trainer(trainer, task, false)?;
-        if let (true, Some(score)) = (improved, score) {
+        if let Some(score) = improved {
             *best = (score.min(best.0), log.epoch);
             model.save(&dir.join(MODEL_FILE))?;
         }
