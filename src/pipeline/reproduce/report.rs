@@ -2,7 +2,7 @@
 //! paper's, the demonstrator references, every run's checkpoint selection, and the
 //! figures shown inline (Markdown images, so the report reads on a code host).
 
-use super::profile::{Profile, ProfileSettings};
+use super::profile::{Condition, Profile, ProfileSettings};
 use super::protocol::Family;
 use super::timing::Timing;
 use crate::closed_loop::metrics::{fisher_exact, mean_std, wilson_interval};
@@ -321,9 +321,31 @@ fn validation_cadence(every: usize) -> String {
     }
 }
 
+/// The settings of the point whose runs fill Tables II–IV (the profile's own, or a sweep's
+/// first point at equal compute when the sweep leaves the profile's out).
+fn tables_point(input: &ReportInput<'_>) -> ProfileSettings {
+    input.cells.first().map_or(*input.settings, |c| {
+        input.settings.at(Condition {
+            demos: c.demos,
+            image_size: c.image_size,
+        })
+    })
+}
+
 fn preamble(r: &mut String, input: &ReportInput<'_>) {
-    let s = input.settings;
+    let s = &tables_point(input);
     let _ = writeln!(r, "# dpl reproduce — {:?} profile\n", input.profile);
+    if s.condition() != input.settings.condition() {
+        let _ = writeln!(
+            r,
+            "Tables II–IV and the tests below show this sweep's point of {} demonstrations at {} px, trained at equal compute; the profile's own point ({} demonstrations at {} px, {} epochs) is not in the sweep.\n",
+            s.demos,
+            s.image_size,
+            input.settings.demos,
+            input.settings.image_size,
+            input.settings.epochs
+        );
+    }
     let _ = writeln!(
         r,
         "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {} schedule, soft-argmax temperature {}, the validation loss {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
@@ -386,8 +408,14 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
     if s.select_every > 0 {
         let _ = writeln!(
             r,
-            "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept every {} epochs from epoch {} on (and the lowest-validation-loss `model.ckpt` where no snapshot has its epoch), the one with the most successes in {} selection trials, ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
-            s.select_every, s.select_from, s.select_trials
+            "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept {} from epoch {} on (and the lowest-validation-loss `model.ckpt` where no snapshot has its epoch), the one with the most successes in {} selection trials, ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
+            if s.select_every == 1 {
+                "every epoch".to_string()
+            } else {
+                format!("every {} epochs", s.select_every)
+            },
+            s.select_from,
+            s.select_trials
         );
     }
     let _ = writeln!(
@@ -692,6 +720,34 @@ mod tests {
         assert!(
             one.contains("| (iii): ours | 41.7 [27–58] | 83.3 |"),
             "{one}"
+        );
+    }
+
+    #[test]
+    fn a_sweep_without_the_profiles_point_describes_the_point_its_tables_show() {
+        // Regression: a sweep of 96 and 384 demonstrations under quick said "24
+        // demonstrations … 50 epochs … snapshots every 5 epochs from epoch 35" above
+        // tables of 96 demonstrations trained 11 epochs with snapshots from epoch 8.
+        let quick = Profile::Quick.settings();
+        let mut d96 = cell(&[13], 36);
+        (d96.demos, d96.image_size, d96.epochs) = (96, 32, 11);
+        let r = report_of(&quick, 1, d96);
+        for expected in [
+            "96 demonstrations per task at 32×32 px; 11 epochs",
+            "the validation loss every epoch)",
+            "this sweep's point of 96 demonstrations at 32 px, trained at equal compute; the profile's own point (24 demonstrations at 32 px, 50 epochs) is not in the sweep",
+            "of the snapshots kept every epoch from epoch 8 on",
+        ] {
+            assert!(r.contains(expected), "{expected}\nnot in\n{r}");
+        }
+        let mut own = cell(&[13], 36);
+        (own.demos, own.image_size, own.epochs) = (24, 32, 50);
+        let r = report_of(&quick, 1, own);
+        assert!(!r.contains("this sweep's point"), "{r}");
+        assert!(
+            r.contains("24 demonstrations per task at 32×32 px; 50 epochs")
+                && r.contains("kept every 5 epochs from epoch 35 on"),
+            "{r}"
         );
     }
 
