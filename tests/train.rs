@@ -126,8 +126,10 @@ fn select_then_eval(run: &Path) {
     );
 }
 
-/// Resume to 3 epochs: one more row, nothing repeated, and the selection forgotten.
+/// Resume to 3 epochs: one more row, nothing repeated, the earlier rows' epoch times
+/// kept, and the selection forgotten.
 fn resume_one_epoch(data: &Path, run: &Path) {
+    let before = std::fs::read_to_string(run.join("loss.csv")).unwrap();
     ok(&[
         "train",
         "--data",
@@ -145,6 +147,21 @@ fn resume_one_epoch(data: &Path, run: &Path) {
         .map(|l| l.split(',').next().unwrap())
         .collect();
     assert_eq!(epochs, ["1", "2", "3"], "{csv}");
+    // Regression: a resume rewrote the earlier epochs' seconds as NaN.
+    let seconds = |text: &str| -> Vec<String> {
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(2).unwrap().to_string())
+            .collect()
+    };
+    let (old, new) = (seconds(&before), seconds(&csv));
+    assert_eq!(old.len(), 2, "{before}");
+    assert_eq!(new[..2], old[..], "{csv}");
+    assert!(
+        new.iter()
+            .all(|v| v.parse::<f64>().is_ok_and(f64::is_finite)),
+        "{csv}"
+    );
     assert!(
         !run.join("epoch_0003.ckpt").exists(),
         "snapshots only when asked"

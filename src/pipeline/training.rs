@@ -15,6 +15,7 @@ use dpl_model::{Checkpoint, SequenceArrays, Sequences, TaskMetadata, Trainer, Va
 use dpl_tasks::Modality;
 use dpl_tasks::dataset::{Manifest, read_manifest, read_split, read_split_manifest};
 use dpl_tasks::placement::Split;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -325,8 +326,24 @@ fn new_config(options: &TrainOptions, manifest: &Manifest) -> Result<RunConfig, 
     resolve_config(defaults, &options.sources)
 }
 
+/// The `seconds` column of the `loss.csv` at `path` by epoch (empty where there is none).
+fn epoch_seconds(path: &Path) -> BTreeMap<usize, f64> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return BTreeMap::new();
+    };
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let mut fields = line.split(',');
+            let epoch = fields.next()?.parse().ok()?;
+            let seconds = fields.nth(1)?.parse().ok()?;
+            Some((epoch, seconds))
+        })
+        .collect()
+}
+
 /// Writes `config.toml` and `loss.csv` with the rows of the epochs already trained (a
-/// resumed run's file has no duplicate rows).
+/// resumed run's file has no duplicate rows, and keeps the earlier sittings' epoch times).
 fn start_run_files(dir: &Path, trainer: &Trainer, modality: Modality) -> Result<(), Error> {
     let resolved = RunConfig {
         model: trainer.model_config().clone(),
@@ -338,10 +355,14 @@ fn start_run_files(dir: &Path, trainer: &Trainer, modality: Modality) -> Result<
         message: e.to_string(),
     })?;
     write_file(&dir.join(CONFIG_FILE), toml_text.as_bytes())?;
+    let seconds = epoch_seconds(&dir.join(LOSS_CSV));
     let mut csv = String::from(csv_header());
     csv.push('\n');
     for h in trainer.history() {
-        csv.push_str(&csv_row(h, f64::NAN));
+        csv.push_str(&csv_row(
+            h,
+            seconds.get(&h.epoch).copied().unwrap_or(f64::NAN),
+        ));
         csv.push('\n');
     }
     write_file(&dir.join(LOSS_CSV), csv.as_bytes())
