@@ -338,7 +338,7 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
     if s.condition() != input.settings.condition() {
         let _ = writeln!(
             r,
-            "Tables II–IV and the tests below show this sweep's point of {} demonstrations at {} px, trained at equal compute; the profile's own point ({} demonstrations at {} px, {} epochs) is not in the sweep.\n",
+            "Tables II–IV and Fisher's tests below show this sweep's point of {} demonstrations at {} px, trained at equal compute; the profile's own point ({} demonstrations at {} px, {} epochs) is not in the sweep.\n",
             s.demos,
             s.image_size,
             input.settings.demos,
