@@ -141,20 +141,16 @@ fn resume_one_epoch(data: &Path, run: &Path) {
         "--resume",
     ]);
     let csv = std::fs::read_to_string(run.join("loss.csv")).unwrap();
-    let epochs: Vec<&str> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').next().unwrap())
-        .collect();
-    assert_eq!(epochs, ["1", "2", "3"], "{csv}");
-    // Regression: a resume rewrote the earlier epochs' seconds as NaN.
-    let seconds = |text: &str| -> Vec<String> {
+    // Column `i` of a loss.csv's rows.
+    let column = |text: &str, i: usize| -> Vec<String> {
         text.lines()
             .skip(1)
-            .map(|l| l.split(',').nth(2).unwrap().to_string())
+            .map(|l| l.split(',').nth(i).unwrap().to_string())
             .collect()
     };
-    let (old, new) = (seconds(&before), seconds(&csv));
+    assert_eq!(column(&csv, 0), ["1", "2", "3"], "{csv}");
+    // Regression: a resume rewrote the earlier epochs' seconds as NaN.
+    let (old, new) = (column(&before, 2), column(&csv, 2));
     assert_eq!(old.len(), 2, "{before}");
     assert_eq!(new[..2], old[..], "{csv}");
     assert!(

@@ -315,9 +315,18 @@ fn study_banner(r: &mut String, input: &ReportInput<'_>) {
 /// "every epoch" or "every N epochs and after the last".
 fn validation_cadence(every: usize) -> String {
     if every <= 1 {
+        every_epochs(every)
+    } else {
+        format!("{} and after the last", every_epochs(every))
+    }
+}
+
+/// "every epoch" or "every N epochs".
+fn every_epochs(n: usize) -> String {
+    if n <= 1 {
         "every epoch".into()
     } else {
-        format!("every {every} epochs and after the last")
+        format!("every {n} epochs")
     }
 }
 
@@ -409,11 +418,7 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         let _ = writeln!(
             r,
             "The checkpoint evaluated is chosen by closed-loop trials: of the snapshots kept {} from epoch {} on (and the lowest-validation-loss `model.ckpt` where no snapshot has its epoch), the one with the most successes in {} selection trials, ties going to the farther task progress, then to the later epoch (see Checkpoint selection below).\n",
-            if s.select_every == 1 {
-                "every epoch".to_string()
-            } else {
-                format!("every {} epochs", s.select_every)
-            },
+            every_epochs(s.select_every),
             s.select_from,
             s.select_trials
         );
