@@ -493,9 +493,13 @@ fn jobs_run_one_by_one_give_the_local_launchers_results() {
     let quiet = |_: &str| {};
     refuse_jobs_out_of_place(&hand, tmp.path());
     for id in ids {
+        if id == "train/0" {
+            stop_after_first_epoch(&hand, id);
+        }
         run_job(&hand, id, None, &quiet).unwrap();
     }
     assert!(hand.join("report.md").is_file());
+    check_resumed_record(&hand);
     // The local launcher, sweeping the demonstrations over the profile's 6 and 12: the
     // profile's point is the unswept run, byte for byte.
     reproduce(&ReproduceOptions {
@@ -542,6 +546,56 @@ fn jobs_run_one_by_one_give_the_local_launchers_results() {
             .any(|l| l.contains("train: done"))
     );
     assert_eq!(std::fs::read(&record).unwrap(), before);
+}
+
+/// Runs the training job `id` of `dir` until its first epoch is saved and stops it there,
+/// as a killed launcher or a preempted array element would (the unwinding starts in its
+/// progress line, after `last.ckpt` of epoch 1 is written).
+fn stop_after_first_epoch(dir: &Path, id: &str) {
+    use dpl_testbed::pipeline::reproduce::run_job;
+    let stop = |line: &str| {
+        if line.contains("epoch 1/") {
+            std::panic::resume_unwind(Box::new("stopped after epoch 1"));
+        }
+    };
+    // The job's own guard turns the unwinding into its error.
+    let stopped = run_job(dir, id, None, &stop);
+    assert!(
+        stopped
+            .as_ref()
+            .is_err_and(|e| e.to_string().contains("panicked")),
+        "{stopped:?}"
+    );
+    assert!(!dir.join("jobs/train/drawer-i-seed0.json").exists());
+}
+
+/// Regression: a training resumed after a stop recorded only the sitting after the
+/// resume, so the report's work and critical path left out the epochs before it. Its
+/// record now carries them (the first epoch's time in `loss.csv`), and the report's
+/// *Jobs* table counts them.
+fn check_resumed_record(hand: &Path) {
+    let record: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(hand.join("jobs/train/drawer-i-seed0.json")).unwrap(),
+    )
+    .unwrap();
+    let csv = std::fs::read_to_string(hand.join("runs/drawer/i/seed0/loss.csv")).unwrap();
+    let first: f64 = csv
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .nth(2)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(first > 0.0, "{csv}");
+    assert_eq!(record["earlier_seconds"].as_f64(), Some(first), "{record}");
+    let work = first + record["seconds"].as_f64().unwrap();
+    let report = std::fs::read_to_string(hand.join("report.md")).unwrap();
+    assert!(
+        report.contains(&format!("| train | 1 | 1 | {work:.0} |")),
+        "{report}"
+    );
 }
 
 /// Regression: two local launchers started on one directory ran the same jobs into the

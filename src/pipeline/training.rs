@@ -124,6 +124,11 @@ pub struct RunSummary {
     pub best: (f64, usize),
     /// Frames per second of training in this invocation.
     pub frames_per_second: f64,
+    /// Seconds of the epochs this invocation resumed after (their rows of `loss.csv`
+    /// before the resume; a row without a time counts 0): 0 for a fresh run. With the
+    /// invocation's own time, the whole training's but for what a stop lost after the
+    /// last checkpoint.
+    pub earlier_seconds: f64,
 }
 
 fn csv_header() -> &'static str {
@@ -231,7 +236,7 @@ pub fn train(
         Start::Fresh(c) => Trainer::new(c.model, c.train, train_set.bounds()?, device)?,
     };
     create_dir(dir)?;
-    start_run_files(dir, &trainer, modality)?;
+    let earlier_seconds = start_run_files(dir, &trainer, modality)?;
     let validated = validation.is_some();
     let mut best = best_of(trainer.history(), validated);
     let epochs = trainer.config().epochs;
@@ -278,6 +283,7 @@ pub fn train(
         } else {
             0.0
         },
+        earlier_seconds,
     })
 }
 
@@ -343,8 +349,9 @@ fn epoch_seconds(path: &Path) -> BTreeMap<usize, f64> {
 }
 
 /// Writes `config.toml` and `loss.csv` with the rows of the epochs already trained (a
-/// resumed run's file has no duplicate rows, and keeps the earlier sittings' epoch times).
-fn start_run_files(dir: &Path, trainer: &Trainer, modality: Modality) -> Result<(), Error> {
+/// resumed run's file has no duplicate rows, and keeps the earlier sittings' epoch times);
+/// returns the sum of those times (0 for a fresh run).
+fn start_run_files(dir: &Path, trainer: &Trainer, modality: Modality) -> Result<f64, Error> {
     let resolved = RunConfig {
         model: trainer.model_config().clone(),
         train: trainer.config().clone(),
@@ -358,14 +365,17 @@ fn start_run_files(dir: &Path, trainer: &Trainer, modality: Modality) -> Result<
     let seconds = epoch_seconds(&dir.join(LOSS_CSV));
     let mut csv = String::from(csv_header());
     csv.push('\n');
+    let mut earlier = 0.0;
     for h in trainer.history() {
-        csv.push_str(&csv_row(
-            h,
-            seconds.get(&h.epoch).copied().unwrap_or(f64::NAN),
-        ));
+        let s = seconds.get(&h.epoch).copied().unwrap_or(f64::NAN);
+        if s.is_finite() {
+            earlier += s;
+        }
+        csv.push_str(&csv_row(h, s));
         csv.push('\n');
     }
-    write_file(&dir.join(LOSS_CSV), csv.as_bytes())
+    write_file(&dir.join(LOSS_CSV), csv.as_bytes())?;
+    Ok(earlier)
 }
 
 /// After an epoch whose ranking loss is `score` ([`ranking_loss`]): `model.ckpt` when it

@@ -118,8 +118,21 @@ pub struct JobRecord {
     pub host: String,
     /// Start, seconds since the Unix epoch.
     pub started: f64,
-    /// Wall time of its work.
+    /// Wall time of its work in this sitting.
     pub seconds: f64,
+    /// Work of earlier sittings that this one continued: a training resumed after a stop
+    /// counts the epochs it kept (their times in its `loss.csv`); 0 for a job done in one
+    /// sitting. Absent in records written before it existed, which read 0.
+    #[serde(default)]
+    pub earlier_seconds: f64,
+}
+
+impl JobRecord {
+    /// The job's work over all its sittings (s): what a stop lost after the last
+    /// checkpoint is in none.
+    pub fn work(&self) -> f64 {
+        self.seconds + self.earlier_seconds
+    }
 }
 
 impl<'a> Pipeline<'a> {
@@ -175,20 +188,21 @@ impl<'a> Pipeline<'a> {
         let _lock = super::hold_lock(&super::plan::lock_path(&self.out, job), &what)?;
         let started = std::time::SystemTime::now();
         let clock = std::time::Instant::now();
-        let worked = match job.stage {
-            Stage::Demos => self.demos(job)?,
+        let one_sitting = |worked: bool| worked.then_some(0.0);
+        let earlier = match job.stage {
+            Stage::Demos => one_sitting(self.demos(job)?),
             Stage::Train => self.train(&self.runs[job.index])?,
-            Stage::Select => self.select(&self.runs[job.index])?.1,
-            Stage::Eval => self.eval(&self.runs[job.index])?,
+            Stage::Select => one_sitting(self.select(&self.runs[job.index])?.1),
+            Stage::Eval => one_sitting(self.eval(&self.runs[job.index])?),
             Stage::Report => {
                 self.report(None)?;
-                true
+                Some(0.0)
             }
         };
-        if !worked {
+        let Some(earlier_seconds) = earlier else {
             self.reused.count(job.stage);
             return Ok(());
-        }
+        };
         let record = JobRecord {
             id: job.id.clone(),
             name: job.name.clone(),
@@ -197,6 +211,7 @@ impl<'a> Pipeline<'a> {
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0.0, |d| d.as_secs_f64()),
             seconds: clock.elapsed().as_secs_f64(),
+            earlier_seconds,
         };
         let path = record_path(&self.out, job);
         create_dir(path.parent().unwrap_or(&self.out))?;
@@ -243,12 +258,13 @@ impl<'a> Pipeline<'a> {
         written.map(|()| true)
     }
 
-    /// Trains (or resumes) a run to the profile's epochs; `false` when it was finished.
-    fn train(&self, run: &Run) -> Result<bool, Error> {
+    /// Trains (or resumes) a run to the profile's epochs: the seconds of the epochs an
+    /// earlier sitting had trained (0 for a fresh run), `None` when it was finished.
+    fn train(&self, run: &Run) -> Result<Option<f64>, Error> {
         let (tag, settings, log) = (&run.tag, &run.settings, self.log);
         if finished(&run.dir, settings.epochs) {
             log(&format!("{tag} train: done"));
-            return Ok(false);
+            return Ok(None);
         }
         self.require(run, Stage::Demos, self.has_demos(&run.dataset))?;
         let resume = run.dir.join(LAST_FILE).exists();
@@ -289,7 +305,7 @@ impl<'a> Pipeline<'a> {
             "{tag} train: {:.1} frames/s",
             summary.frames_per_second
         ));
-        Ok(true)
+        Ok(Some(summary.earlier_seconds))
     }
 
     /// Whether `job` is a training whose run has all its epochs already (a launcher runs

@@ -255,7 +255,7 @@ fn jobs(r: &mut String, t: &Timing) {
     );
     let _ = writeln!(
         r,
-        "From the jobs' records (`jobs/`, written by whichever launcher ran them; a job that found its work done writes none). Critical path: the longest chain of dependent jobs, {:.0} s ({}) — what a cluster with a node for every job would take; the work in all: {:.0} s.\n",
+        "From the jobs' records (`jobs/`, written by whichever launcher ran them; a job that found its work done writes none; a training resumed after a stop counts its earlier sittings' epochs, from its `loss.csv`). Critical path: the longest chain of dependent jobs, {:.0} s ({}) — what a cluster with a node for every job would take; the work in all: {:.0} s.\n",
         t.critical_path,
         t.critical_jobs.join(" → "),
         t.total

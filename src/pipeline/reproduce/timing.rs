@@ -1,7 +1,9 @@
 //! Where a reproduction's time went, from its jobs' records (`DIR/jobs/`): per stage the
 //! jobs' total and longest time, the span from the first job's start to the last one's
 //! end, and the plan's critical path — the wall time of a cluster with a node for every
-//! job, which no launcher can beat.
+//! job, which no launcher can beat. A job's time is its work over all its sittings
+//! ([`JobRecord::work`]: a resumed training counts its earlier epochs); the span is the
+//! records' own clock times.
 
 use super::jobs::JobRecord;
 use super::plan::{Plan, Stage};
@@ -30,7 +32,8 @@ pub struct Timing {
     pub stages: Vec<StageTiming>,
     /// First start to last end of the recorded jobs (s).
     pub span: f64,
-    /// The sum of the recorded jobs' times (s): one core-slot's worth of work.
+    /// The sum of the recorded jobs' work (s, earlier sittings included): one
+    /// core-slot's worth of work.
     pub total: f64,
     /// The longest chain of dependent jobs (s), jobs without a record counted as 0.
     pub critical_path: f64,
@@ -41,7 +44,7 @@ pub struct Timing {
 /// The timing of `plan` from `records` (job id → record).
 pub fn summarise(plan: &Plan, records: &[(String, JobRecord)]) -> Timing {
     let by_id: HashMap<&str, &JobRecord> = records.iter().map(|(id, r)| (id.as_str(), r)).collect();
-    let seconds = |id: &str| by_id.get(id).map_or(0.0, |r| r.seconds);
+    let seconds = |id: &str| by_id.get(id).map_or(0.0, |r| r.work());
     // Jobs come stage by stage, so every dependency is settled before its dependents.
     let mut finish: HashMap<&str, (f64, Option<&str>)> = HashMap::new();
     for job in &plan.jobs {
@@ -87,7 +90,7 @@ pub fn summarise(plan: &Plan, records: &[(String, JobRecord)]) -> Timing {
         } else {
             last - first
         },
-        total: records.iter().fold(0.0, |a, (_, r)| a + r.seconds),
+        total: records.iter().fold(0.0, |a, (_, r)| a + r.work()),
         critical_path: end.0,
         critical_jobs: chain,
     }
@@ -103,7 +106,7 @@ fn stage_timing(
         .jobs
         .iter()
         .filter(|j| j.stage == stage)
-        .filter_map(|j| by_id.get(j.id.as_str()).map(|r| r.seconds))
+        .filter_map(|j| by_id.get(j.id.as_str()).map(|r| r.work()))
         .collect();
     StageTiming {
         stage,
@@ -137,6 +140,7 @@ mod tests {
             host: "h".into(),
             started,
             seconds,
+            earlier_seconds: 0.0,
         };
         (id.into(), r)
     }
@@ -174,5 +178,20 @@ mod tests {
         // Without records nothing is known, and nothing is made up.
         let none = summarise(&plan, &[]);
         assert_eq!((none.span, none.total, none.critical_path), (0.0, 0.0, 0.0));
+        // Training 0 resumed after a stop, 60 s of its epochs in an earlier sitting and
+        // 40 s in this one: the same 100 s as in one sitting, so nothing moves.
+        let mut resumed = records.clone();
+        resumed[2].1.seconds = 40.0;
+        resumed[2].1.earlier_seconds = 60.0;
+        let r = summarise(&plan, &resumed);
+        assert_eq!((r.total, r.critical_path), (277.0, 155.0));
+        assert_eq!(r.stages[1].seconds, 150.0);
+        // With 120 s before the stop it is 160 s: chain 0 becomes 10 + 160 + 5 + 7 = 182 s,
+        // the critical one, and the work 60 s more.
+        resumed[2].1.earlier_seconds = 120.0;
+        let r = summarise(&plan, &resumed);
+        assert_eq!((r.total, r.critical_path), (337.0, 182.0));
+        assert_eq!(r.critical_jobs[1], "train/0");
+        assert_eq!((r.stages[1].seconds, r.stages[1].longest), (210.0, 160.0));
     }
 }
