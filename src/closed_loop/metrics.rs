@@ -126,6 +126,29 @@ pub fn fisher_exact(a: usize, n: usize, b: usize, m: usize) -> f64 {
     p.min(1.0)
 }
 
+/// Holm's step-down adjustment of `p` for testing them together: the i-th smallest
+/// becomes the largest of `(m − j + 1)·p₍ⱼ₎` over j ≤ i (at most 1), in `p`'s order (R's
+/// `p.adjust(p, "holm")`). Rejecting where the adjusted value is below α keeps the chance
+/// of any false rejection among the `m` tests at most α, whatever their dependence.
+///
+/// ```
+/// let adjusted = dpl_testbed::closed_loop::metrics::holm(&[0.01, 0.04, 0.03, 0.005]);
+/// let expected = [0.03, 0.06, 0.06, 0.02];
+/// assert!(adjusted.iter().zip(expected).all(|(a, e)| (a - e).abs() < 1e-12));
+/// ```
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by(|&i, &j| p[i].total_cmp(&p[j]));
+    let m = p.len();
+    let mut adjusted = vec![0.0; m];
+    let mut running = 0.0f64;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((m - rank) as f64 * p[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    adjusted
+}
+
 /// Mean and (population) standard deviation; (NaN, NaN) for no values.
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
     if values.is_empty() {
@@ -241,6 +264,28 @@ mod tests {
         for (a, n, b, m) in [(5, 36, 5, 36), (1, 2, 1, 2), (0, 36, 0, 36), (3, 0, 2, 5)] {
             let p = fisher_exact(a, n, b, m);
             assert!((p - 1.0).abs() < 1e-12, "{a}/{n} vs {b}/{m}: {p}");
+        }
+    }
+
+    #[test]
+    fn holms_adjustment_matches_r() {
+        // R: p.adjust(p, method = "holm").
+        for (p, expected) in [
+            (
+                vec![0.02, 0.001, 0.5, 0.04, 0.03],
+                vec![0.08, 0.005, 0.5, 0.09, 0.09],
+            ),
+            (vec![0.4, 0.6], vec![0.8, 0.8]),
+            (vec![0.7, 0.9], vec![1.0, 1.0]),
+            (vec![0.01, 0.01, 0.01], vec![0.03, 0.03, 0.03]),
+            (vec![0.05], vec![0.05]),
+            (vec![], vec![]),
+        ] {
+            let got = holm(&p);
+            assert_eq!(got.len(), expected.len());
+            for (g, e) in got.iter().zip(&expected) {
+                assert!((g - e).abs() < 1e-12, "{p:?}: {got:?} vs {expected:?}");
+            }
         }
     }
 

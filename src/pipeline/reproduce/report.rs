@@ -5,7 +5,7 @@
 use super::profile::{Condition, Profile, ProfileSettings};
 use super::protocol::Family;
 use super::timing::Timing;
-use crate::closed_loop::metrics::{fisher_exact, mean_std, wilson_interval};
+use crate::closed_loop::metrics::{fisher_exact, holm, mean_std, wilson_interval};
 use crate::machine::Machine;
 use crate::run::selection::Selection;
 use dpl_model::Variant;
@@ -484,8 +484,14 @@ fn sweep_tables(r: &mut String, input: &ReportInput<'_>) {
     }
 }
 
+/// One task's row of the comparison: (iii)'s pooled successes and trials, and per other
+/// model its pooled successes and trials and Fisher's p (`None`: not evaluated).
+type ComparisonRow<'a> = (&'a str, (usize, usize), Vec<Option<((usize, usize), f64)>>);
+
 /// Per task, Fisher's exact test (two-sided, on the pooled successes of all seeds) of
-/// (iii) against each other model.
+/// (iii) against each other model, with Holm's adjustment over all of the table's tests,
+/// and the tasks where (iii) succeeds more often than every other model at an adjusted
+/// p below 0.05.
 fn comparisons(r: &mut String, input: &ReportInput<'_>) {
     let pooled = |task: &str, m: Variant| {
         input
@@ -508,33 +514,69 @@ fn comparisons(r: &mut String, input: &ReportInput<'_>) {
     if !input.models.contains(&Variant::SensoryUnion) || others.is_empty() {
         return;
     }
+    let rows: Vec<ComparisonRow<'_>> = input
+        .tasks
+        .iter()
+        .filter_map(|t| {
+            let (a, n) = pooled(t, Variant::SensoryUnion)?;
+            let tests = others
+                .iter()
+                .map(|&m| pooled(t, m).map(|(b, k)| ((b, k), fisher_exact(a, n, b, k))))
+                .collect();
+            Some((t.as_str(), (a, n), tests))
+        })
+        .collect();
+    let p: Vec<f64> = rows
+        .iter()
+        .flat_map(|(_, _, tests)| tests.iter().flatten().map(|&(_, p)| p))
+        .collect();
     let _ = writeln!(
         r,
-        "## Does (iii) differ from the others?\n\nFisher's exact test, two-sided, on each cell's successes pooled over its seeds: the probability of a difference at least this large if the two models succeeded equally often.\n"
+        "## Does (iii) differ from the others?\n\nFisher's exact test, two-sided, on each cell's successes pooled over its seeds: the probability of a difference at least this large if the two models succeeded equally often. Beside each p, Holm's adjustment over the table's {} tests together: where it is below 0.05, the chance that any of the differences so named is a false one is at most 5 %.\n",
+        p.len()
     );
     let mut header = String::from("| Task | (iii) |");
     let mut line = String::from("|---|---|");
     for m in &others {
-        let _ = write!(header, " ({}) | p, (iii) vs ({}) |", m.name(), m.name());
-        line.push_str("---|---|");
+        let m = m.name();
+        let _ = write!(header, " ({m}) | p, (iii) vs ({m}) | Holm |");
+        line.push_str("---|---|---|");
     }
     let _ = writeln!(r, "{header}\n{line}");
-    for t in input.tasks {
-        let Some((a, n)) = pooled(t, Variant::SensoryUnion) else {
-            continue;
-        };
+    let mut adjusted = holm(&p).into_iter();
+    let mut ahead = Vec::new();
+    for (t, (a, n), tests) in &rows {
         let mut row = format!("| {t} | {a}/{n} |");
-        for &m in &others {
-            match pooled(t, m) {
-                Some((b, k)) => {
-                    let _ = write!(row, " {b}/{k} | {:.2e} |", fisher_exact(a, n, b, k));
+        let mut above_all = true;
+        for test in tests {
+            match test {
+                Some(((b, k), p)) => {
+                    let h = adjusted.next().unwrap_or(1.0);
+                    let _ = write!(row, " {b}/{k} | {p:.2e} | {h:.2e} |");
+                    above_all &= h < 0.05 && a * k > b * n;
                 }
-                None => row.push_str(" – | – |"),
+                None => {
+                    row.push_str(" – | – | – |");
+                    above_all = false;
+                }
             }
         }
         let _ = writeln!(r, "{row}");
+        if above_all {
+            ahead.push(*t);
+        }
     }
-    let _ = writeln!(r);
+    let named = if ahead.is_empty() {
+        "none".to_string()
+    } else {
+        ahead.join(", ")
+    };
+    let _ = writeln!(
+        r,
+        "\n(iii) succeeds more often than every other model here, Holm-adjusted p < 0.05, on {} of {} task(s): {named}.\n",
+        ahead.len(),
+        rows.len()
+    );
 }
 
 fn model_label(m: Variant) -> String {
@@ -726,6 +768,53 @@ mod tests {
             one.contains("| (iii): ours | 41.7 [27–58] | 83.3 |"),
             "{one}"
         );
+    }
+
+    #[test]
+    fn fishers_tests_carry_holms_adjustment_and_name_where_iii_leads() {
+        // Six tests; SciPy's two-sided p for 30/36 vs 10/36 is 3.7335e-6, 21 vs 8 of 36
+        // 3.5799e-3, 21 vs 1 2.2804e-7, 0 vs 36 4.5196e-21, and equal counts 1. Holm
+        // multiplies the k-th smallest by 7 − k: 2.71e-20, 1.14e-6, 1.49e-5, 1.07e-2.
+        let tasks: Vec<String> = ["picking", "drawer", "door"].map(String::from).into();
+        let counts = [
+            ("picking", [10, 30, 30]),
+            ("drawer", [8, 1, 21]),
+            ("door", [36, 0, 0]),
+        ];
+        let models = [Variant::Single, Variant::Separate, Variant::SensoryUnion];
+        let mut cells = Vec::new();
+        for (task, k) in counts {
+            for (m, k) in models.iter().zip(k) {
+                let mut c = cell(&[k], 36);
+                (c.task, c.dataset, c.model) = (task.into(), task.into(), m.name().into());
+                cells.push(c);
+            }
+        }
+        let settings = Profile::Smoke.settings();
+        let plan = crate::pipeline::reproduce::plan::Plan::new(Profile::Smoke, &tasks, &models, 1);
+        let r = render_report(&ReportInput {
+            profile: Profile::Smoke,
+            models: &models,
+            seeds: 1,
+            settings: &settings,
+            tasks: &tasks,
+            cells: &cells,
+            sweep: &cells,
+            wall: "",
+            machine: &Machine::current(),
+            jobs: &crate::pipeline::reproduce::timing::summarise(&plan, &[]),
+        });
+        for expected in [
+            "Holm's adjustment over the table's 6 tests together",
+            "| Task | (iii) | (i) | p, (iii) vs (i) | Holm | (ii) | p, (iii) vs (ii) | Holm |",
+            "| picking | 30/36 | 10/36 | 3.73e-6 | 1.49e-5 | 30/36 | 1.00e0 | 1.00e0 |",
+            "| drawer | 21/36 | 8/36 | 3.58e-3 | 1.07e-2 | 1/36 | 2.28e-7 | 1.14e-6 |",
+            "| door | 0/36 | 36/36 | 4.52e-21 | 2.71e-20 | 0/36 | 1.00e0 | 1.00e0 |",
+            // Picking ties (ii), and on the door (iii) is the one behind.
+            "on 1 of 3 task(s): drawer.",
+        ] {
+            assert!(r.contains(expected), "{expected}\nnot in\n{r}");
+        }
     }
 
     #[test]
