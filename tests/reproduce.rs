@@ -454,9 +454,12 @@ fn tasks_sharing_the_workers_do_not_change_each_others_runs() {
 }
 
 /// The plan's jobs run one at a time by hand (`--launcher plan`, then `--job ID` in the
-/// plan's order, as a cluster's array elements would) give the local launcher's trials and
-/// selections (its run of a sweep over the demonstrations included); a job run before the one it waits for names that one; a job id outside the
-/// plan, a plan of another profile and a directory without a plan are refused.
+/// plan's order, as a cluster's array elements would; the training stopped after its
+/// first epoch and run again, as a preempted element is) give the local launcher's trials
+/// and selections (its run of a sweep over the demonstrations included), and the resumed
+/// training's record counts both sittings; a job run before the one it waits for names
+/// that one; a job id outside the plan, a plan of another profile and a directory without
+/// a plan are refused.
 #[test]
 fn jobs_run_one_by_one_give_the_local_launchers_results() {
     use dpl_testbed::pipeline::reproduce::run_job;
