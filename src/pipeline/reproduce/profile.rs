@@ -15,7 +15,7 @@ pub enum Profile {
     /// For a 2-core CPU machine: 32×32 images, 50 epochs (the validation loss every 5th),
     /// the checkpoint of epochs 35, 40, 45 or 50 chosen by 8 closed-loop trials, 36 trials
     /// per task × model, each trial's first [`BLEND_IN`] commands blended in from the
-    /// measured pose (about 16½ minutes for the three tasks on a 2-core AMD EPYC;
+    /// measured pose (16–20 minutes for the three tasks on a 2-core AMD EPYC, by sitting;
     /// docs/performance.md). Two settings differ from
     /// Table I / eipl because they matter in so short a training (measured for (iii), drawer, 36 trials, training seeds 0 and 1):
     /// a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs: 16 and 10
