@@ -160,6 +160,15 @@ fn check_report(a: &Path) -> String {
             "report.md shows {link}, which is missing"
         );
     }
+    // The GIF is the evaluation's first trial, recorded as it ran: no other trial's.
+    for model in ["i", "iii"] {
+        let dir = a.join(format!("figures/drawer_{model}_seed0_trials"));
+        let gifs: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(gifs, ["trial_00.gif"], "{}", dir.display());
+    }
     report
 }
 

@@ -33,6 +33,9 @@ pub struct EvalOptions {
     pub threads: Option<usize>,
     /// Write one GIF per trial here.
     pub gif_dir: Option<PathBuf>,
+    /// With `gif_dir`: record and write the first this many trials' GIFs only (`None`:
+    /// every trial's). The trials are the same either way.
+    pub gif_trials: Option<usize>,
     /// Write the PCA figure of trial 0's hidden states here.
     pub pca_dir: Option<PathBuf>,
     /// Write one per-step CSV per trial (measured joints and commands at the model rate) here.
@@ -68,6 +71,7 @@ impl Default for EvalOptions {
             seed: 0,
             threads: None,
             gif_dir: None,
+            gif_trials: None,
             pca_dir: None,
             trace_dir: None,
             alpha: 1.0,
@@ -97,7 +101,8 @@ pub enum Batching {
 
 impl Batching {
     /// Trials per lockstep batch for `trials` trials (`None`: sequential); at most
-    /// [`RECORDING_BATCH`] while frames are recorded, whose GIFs are written per batch.
+    /// [`RECORDING_BATCH`] while more trials than that record frames, whose GIFs are
+    /// written per batch.
     fn width(self, trials: usize, recording: bool) -> Option<usize> {
         let width = match self {
             Self::All => trials,
@@ -276,13 +281,18 @@ fn trials_on(
     setup: &TrialSetup,
     windows: &[f64],
 ) -> Result<Vec<Trial>, Error> {
+    let recorded = match (&options.gif_dir, options.gif_trials) {
+        (None, _) => 0,
+        (Some(_), Some(n)) => n.min(options.trials),
+        (Some(_), None) => options.trials,
+    };
     let specs: Vec<BatchTrial<'_>> = (0..options.trials)
         .map(|i| BatchTrial {
             index: i,
             seed: setup.seeds[i],
             placement: &setup.placements[i],
             options: RolloutOptions {
-                frames: options.gif_dir.is_some(),
+                frames: i < recorded,
                 hidden: i == 0 && options.pca_dir.is_some(),
                 alpha: options.alpha,
                 interpolation: options.interpolation,
@@ -294,7 +304,8 @@ fn trials_on(
             },
         })
         .collect();
-    let recording = options.gif_dir.is_some();
+    // Recorded frames are kept until their batch ends: many recorded trials cap the batch.
+    let recording = recorded > RECORDING_BATCH;
     let mut trials = match options.batching.width(options.trials, recording) {
         Some(width) => batched_trials(ckpt, task, options, setup, &specs, width)?,
         None => sequential_trials(ckpt, task, options, setup, &specs)?,

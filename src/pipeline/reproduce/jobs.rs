@@ -437,22 +437,26 @@ impl<'a> Pipeline<'a> {
         let first = seed == 0 && run.main;
         let figures = self.out.join("figures");
         create_dir(&figures)?;
+        let stem = Self::eval_stem(run);
+        // The first seed's figures: the PCA and the GIF of the first trial, recorded as it
+        // runs with the others.
+        let gif = figures.join(format!("{stem}_trials"));
+        if first {
+            create_dir(&gif)?;
+        }
         let report = evaluate(
             &ckpt,
             task,
             &EvalOptions {
                 pca_dir: first.then(|| figures.clone()),
-                references: Some(Arc::clone(&shared)),
-                ..placements.clone()
-            },
-        )?;
-        let stem = Self::eval_stem(run);
-        if first {
-            let placements = EvalOptions {
+                gif_dir: first.then_some(gif),
+                gif_trials: Some(1),
                 references: Some(shared),
                 ..placements
-            };
-            self.first_seed_figures(run, &ckpt, &stem, placements)?;
+            },
+        )?;
+        if first {
+            self.first_seed_figures(run, &ckpt, &stem)?;
         }
         let eval_dir = self.out.join("eval");
         create_dir(&eval_dir)?;
@@ -492,19 +496,11 @@ impl<'a> Pipeline<'a> {
         Ok(r)
     }
 
-    /// The figures of a task × model's first seed: its loss curve, open-loop predictions
-    /// on one validation sequence, and one closed-loop GIF at the first evaluation
-    /// placement.
-    fn first_seed_figures(
-        &self,
-        run: &Run,
-        ckpt: &Checkpoint,
-        stem: &str,
-        placements: EvalOptions,
-    ) -> Result<(), Error> {
+    /// The figures of a task × model's first seed besides its evaluation's (the PCA and
+    /// the first trial's GIF): its loss curve and open-loop predictions on one validation
+    /// sequence.
+    fn first_seed_figures(&self, run: &Run, ckpt: &Checkpoint, stem: &str) -> Result<(), Error> {
         let figures = self.out.join("figures");
-        let gif = figures.join(format!("{stem}_trials"));
-        create_dir(&gif)?;
         let _ = std::fs::copy(
             run.dir.join(LOSS_PLOT),
             figures.join(format!("{stem}_loss.png")),
@@ -516,15 +512,6 @@ impl<'a> Pipeline<'a> {
             dpl_tasks::Split::Validation,
             1,
             &predictions,
-        )?;
-        evaluate(
-            ckpt,
-            &self.plan.tasks[run.task],
-            &EvalOptions {
-                trials: 1,
-                gif_dir: Some(gif),
-                ..placements
-            },
         )?;
         Ok(())
     }
