@@ -534,11 +534,6 @@ fn bad_command_line_values() {
             vec!["--num"],
         ),
         (
-            "cli: zero trials",
-            eval(&["--trials", "0", "--json", &f.new_path("r.json")]),
-            vec!["--trials"],
-        ),
-        (
             "cli: unknown model",
             args(&[
                 "train",
@@ -603,6 +598,28 @@ fn bad_command_line_values() {
         ),
     ];
     f.check(&cases);
+}
+
+#[test]
+fn bad_eval_values() {
+    let f = Family::new();
+    f.check(&[
+        (
+            "cli: zero trials",
+            eval(&["--trials", "0", "--json", &f.new_path("r.json")]),
+            vec!["--trials"],
+        ),
+        (
+            "cli: gif trials without gif",
+            eval(&["--gif-trials", "1", "--json", &f.new_path("r.json")]),
+            vec!["--gif <GIF>"],
+        ),
+        (
+            "cli: zero gif trials",
+            eval(&["--gif", &f.new_path("gifs"), "--gif-trials", "0"]),
+            vec!["invalid value '0'", "--gif-trials"],
+        ),
+    ]);
 }
 
 /// Outputs that exist are refused without `--force`, before any work.

@@ -66,9 +66,10 @@ pub struct EvalArgs {
     /// Write one GIF per trial (task view with attention points | bird's-eye view) here.
     #[arg(long)]
     gif: Option<PathBuf>,
-    /// With --gif, the first N trials' GIFs only (default: every trial's; the trials are the same).
-    #[arg(long, value_name = "N", requires = "gif")]
-    gif_trials: Option<usize>,
+    /// With --gif, the first N trials' GIFs only (N ≥ 1; default: every trial's; the trials
+    /// are the same).
+    #[arg(long, value_name = "N", requires = "gif", value_parser = clap::value_parser!(u32).range(1..))]
+    gif_trials: Option<u32>,
     /// Write the PCA of trial 0's hidden states here.
     #[arg(long)]
     pca: Option<PathBuf>,
@@ -173,7 +174,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             seed: args.seed,
             threads: args.threads,
             gif_dir: args.gif.clone(),
-            gif_trials: args.gif_trials,
+            gif_trials: args.gif_trials.map(|n| n as usize),
             pca_dir: args.pca.clone(),
             trace_dir: args.trace.clone(),
             alpha: args.alpha,
