@@ -732,26 +732,37 @@ mod tests {
     }
 
     fn report_of(settings: &ProfileSettings, seeds: usize, cell: Cell) -> String {
-        let tasks = vec!["drawer".to_string()];
+        let tasks = ["drawer".to_string()];
+        render_cells(
+            settings,
+            &tasks,
+            &[Variant::SensoryUnion],
+            seeds,
+            std::slice::from_ref(&cell),
+        )
+    }
+
+    /// The smoke profile's report of `cells` (tasks × models × seeds), without job records.
+    fn render_cells(
+        settings: &ProfileSettings,
+        tasks: &[String],
+        models: &[Variant],
+        seeds: usize,
+        cells: &[Cell],
+    ) -> String {
+        let plan =
+            crate::pipeline::reproduce::plan::Plan::new(Profile::Smoke, tasks, models, seeds);
         render_report(&ReportInput {
             profile: Profile::Smoke,
-            models: &[Variant::SensoryUnion],
+            models,
             seeds,
             settings,
-            tasks: &tasks,
-            cells: std::slice::from_ref(&cell),
-            sweep: std::slice::from_ref(&cell),
+            tasks,
+            cells,
+            sweep: cells,
             wall: "",
             machine: &Machine::current(),
-            jobs: &crate::pipeline::reproduce::timing::summarise(
-                &crate::pipeline::reproduce::plan::Plan::new(
-                    Profile::Smoke,
-                    &tasks,
-                    &[Variant::SensoryUnion],
-                    seeds,
-                ),
-                &[],
-            ),
+            jobs: &crate::pipeline::reproduce::timing::summarise(&plan, &[]),
         })
     }
 
@@ -790,20 +801,7 @@ mod tests {
                 cells.push(c);
             }
         }
-        let settings = Profile::Smoke.settings();
-        let plan = crate::pipeline::reproduce::plan::Plan::new(Profile::Smoke, &tasks, &models, 1);
-        let r = render_report(&ReportInput {
-            profile: Profile::Smoke,
-            models: &models,
-            seeds: 1,
-            settings: &settings,
-            tasks: &tasks,
-            cells: &cells,
-            sweep: &cells,
-            wall: "",
-            machine: &Machine::current(),
-            jobs: &crate::pipeline::reproduce::timing::summarise(&plan, &[]),
-        });
+        let r = render_cells(&Profile::Smoke.settings(), &tasks, &models, 1, &cells);
         for expected in [
             "Holm's adjustment over the table's 6 tests together",
             "| Task | (iii) | (i) | p, (iii) vs (i) | Holm | (ii) | p, (iii) vs (ii) | Holm |",
