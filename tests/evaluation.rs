@@ -205,11 +205,25 @@ fn quick_pipeline_end_to_end_beats_an_untrained_model() {
         ours.tracking_error.mean,
         baseline.tracking_error.mean
     );
+    a_trial_plan_lists_the_evaluations_trials(&options, &ours);
     shared_references_give_the_same_report(&trained, &options, &ours);
     the_thread_count_does_not_matter(&trained, &options, &ours);
     the_batching_does_not_matter(&trained, &options, &ours);
     a_model_stress_run_is_its_episodes_alone(&trained);
     bad_input_is_refused(&run, tmp.path());
+}
+
+/// The plan of an evaluation (what a controller stepped from elsewhere needs to run its
+/// trials: the gymnasium environments' `reset(options={"trial": …})`) lists its trials'
+/// indices, scene seeds and placements, with a jerk window inside the time limit.
+fn a_trial_plan_lists_the_evaluations_trials(options: &EvalOptions, ours: &EvalReport) {
+    let plan = dpl_testbed::closed_loop::eval::trial_plan(TASK, options).unwrap();
+    assert_eq!(plan.len(), ours.trials.len());
+    for (p, t) in plan.iter().zip(&ours.trials) {
+        assert_eq!((p.index, p.seed), (t.index, t.seed));
+        assert_eq!([p.placement.dx, p.placement.dy], t.offset);
+        assert!((1.0..=12.0).contains(&p.jerk_window), "{p:?}");
+    }
 }
 
 /// References computed beforehand (shared by the models of `dpl reproduce`) give the same

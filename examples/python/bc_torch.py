@@ -4,20 +4,24 @@ vector environment.
     pip install ./python torch
     dpl demos --task drawer --out data/drawer            # or let this script record them
     python examples/python/bc_torch.py --data data/drawer --task drawer
+    python examples/python/bc_torch.py --task drawer --against results/results.json
 
 The policy sees what the DPL models see — the 64×64 task image, measured joints, last
 command, torques — and predicts the next command (7 joint targets and the gripper width),
 trained with an MSE loss on the demonstrations at the model rate (10 Hz). A small CNN and
-an MLP, no recurrence: a baseline to put beside `dpl eval`'s models. It prints the success
-rate over the evaluation episodes (placements drawn from the seeds, as `reset(seed=...)`
-draws them).
+an MLP, no recurrence: a baseline to put beside `dpl eval`'s models. It is scored by
+`dpl_testbed.evaluate` on the evaluation protocol's test trials (those of training seed
+`--training-seed`: the placements, scenes and jerk windows behind `dpl reproduce`'s
+Tables II-III, with the profiles' blend-in), and prints its successes with their 95 %
+Wilson interval and its RMS jerk; with `--against results.json` (a `dpl reproduce`
+output) also each model's cell of that training seed on the same trials, and Fisher's
+exact test of this policy against it.
 """
 
 import argparse
 import json
 import pathlib
 
-import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
@@ -80,22 +84,40 @@ def train(images, state, targets, epochs, seed):
     return model
 
 
-@torch.no_grad()
-def evaluate(model, task, episodes, num_envs, seed):
-    envs = gym.make_vec(dpl_testbed.ENV_IDS[task], num_envs=num_envs,
-                        vectorization_mode="vector_entry_point")
-    obs, _ = envs.reset(seed=seed)
-    done, successes = 0, 0
-    while done < episodes:
+class VectorPolicy:
+    """The network as a vector policy for `dpl_testbed.evaluate`: batched observations
+    in, `[num_envs, 8]` actions out; no recurrent state to reset."""
+
+    def __init__(self, model, num_envs):
+        self.model, self.num_envs = model, num_envs
+
+    def reset(self, mask=None):
+        pass
+
+    @torch.no_grad()
+    def __call__(self, obs):
         images = torch.tensor(obs["image"]).permute(0, 3, 1, 2).float() / 255
         state = torch.tensor(np.concatenate([obs["joints"], obs["commands"], obs["torques"]], 1))
-        obs, _, terminated, truncated, info = envs.step(model(images, state).numpy())
-        for k in np.flatnonzero(terminated | truncated):
-            if done < episodes:
-                done += 1
-                successes += bool(info["success"][k])
-    envs.close()
-    return successes, done
+        return self.model(images, state).numpy()
+
+
+def report(result, task, training_seed, against):
+    """The policy's cell, and beside it the models' cells of `against` on the same trials."""
+    lo, hi = result["wilson"]
+    s, n = result["successes"], result["n"]
+    print(f"{task}, test trials of training seed {training_seed}: {s} of {n} "
+          f"({100 * s / n:.1f} %, 95 % {100 * lo:.0f}-{100 * hi:.0f} %), "
+          f"RMS jerk {result['rms_jerk']:.1f} m/s³")
+    if not against:
+        return
+    cells = json.loads(pathlib.Path(against).read_text())["cells"]
+    for c in cells:
+        if c["task"] != task or len(c["successes"]) <= training_seed:
+            continue
+        theirs, m = c["successes"][training_seed], c["trials"][training_seed]
+        p = dpl_testbed.fisher_exact(s, n, theirs, m)
+        print(f"  model ({c['model']}): {theirs} of {m}, RMS jerk "
+              f"{c['rms_jerk'][training_seed]:.1f} m/s³; Fisher's exact test p = {p:.2g}")
 
 
 def main():
@@ -104,16 +126,19 @@ def main():
     p.add_argument("--data", help="a `dpl demos` dataset (default: record --demos in memory)")
     p.add_argument("--demos", type=int, default=24)
     p.add_argument("--epochs", type=int, default=30)
-    p.add_argument("--episodes", type=int, default=36)
+    p.add_argument("--trials", type=int, default=36)
     p.add_argument("--envs", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--eval-seed", type=int, default=1000)
+    p.add_argument("--training-seed", type=int, default=0,
+                   help="whose test trials to score on (the protocol's 20000 + k)")
+    p.add_argument("--against", help="a `dpl reproduce` results.json to compare with")
     args = p.parse_args()
     images, state, targets = load(args.data, args.task, args.demos, args.seed)
     print(f"{len(targets)} training steps")
     model = train(images, state, targets, args.epochs, args.seed).eval()
-    successes, episodes = evaluate(model, args.task, args.episodes, args.envs, args.eval_seed)
-    print(f"success: {successes} of {episodes} ({100 * successes / episodes:.0f} %)")
+    result = dpl_testbed.evaluate(VectorPolicy(model, args.envs), args.task, n=args.trials,
+                                  training_seed=args.training_seed)
+    report(result, args.task, args.training_seed, args.against)
 
 
 if __name__ == "__main__":

@@ -2,8 +2,9 @@
 
 Gymnasium environments of the testbed's tasks (``dpl/Picking-v0``, ``dpl/Drawer-v0``,
 ``dpl/Door-v0``, ``dpl/Insertion-v0``, registered on import), a vector environment whose worlds step in Rust,
-the built-in policies (the scripted demonstrator, a trained ``dpl`` run) and the scripted
-demonstrations as numpy arrays.
+the built-in policies (the scripted demonstrator, a trained ``dpl`` run), the scripted
+demonstrations as numpy arrays, and the evaluation protocol's trials with a scorer that
+runs a policy of your own on them as ``dpl reproduce`` runs the paper's models.
 
 >>> import gymnasium as gym, dpl_testbed
 >>> env = gym.make("dpl/Drawer-v0")
@@ -22,6 +23,7 @@ from .policies import (
     load_policy,
     scripted_policy,
 )
+from .protocol import evaluate, fisher_exact, placement_seed, protocol_trials
 from .vector import DplVectorEnv
 
 register_envs()
@@ -35,7 +37,11 @@ __all__ = [
     "TrainedPolicy",
     "VectorTrainedPolicy",
     "demos",
+    "evaluate",
+    "fisher_exact",
     "load_policy",
+    "placement_seed",
+    "protocol_trials",
     "register_envs",
     "scripted_policy",
     "task_names",

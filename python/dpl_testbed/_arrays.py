@@ -55,6 +55,23 @@ def placement(p):
     return values
 
 
+def trial_reset(t):
+    """A trial of ``protocol_trials()`` as the core's reset tuple (index, seed, placement,
+    jerk window), after checking it."""
+    if not isinstance(t, dict) or set(t) != {"index", "seed", "placement", "jerk_window"}:
+        raise ValueError(
+            "a trial is a dict of protocol_trials(): index, seed, placement, jerk_window"
+        )
+    p = t["placement"]
+    if not isinstance(p, dict) or not {"dx", "dy"} <= set(p) <= {"dx", "dy", "yaw"}:
+        raise ValueError(f"a trial's placement is {{dx, dy, yaw}}, got {p!r}")
+    window = float(t["jerk_window"])
+    if not (math.isfinite(window) and window >= 0.0):
+        raise ValueError(f"a trial's jerk_window is a duration in s, got {t['jerk_window']!r}")
+    placement = (float(p["dx"]), float(p["dy"]), float(p.get("yaw", 0.0)))
+    return (int(t["index"]), int(t["seed"]), placement, window)
+
+
 def unpack(out, n, image_size):
     """A core step's bytes as numpy arrays: (observations dict of [n, ...] arrays,
     rewards, terminated, truncated, infos list)."""
@@ -87,4 +104,4 @@ def episode_seed(rng):
     return int(rng.integers(0, 2**63, dtype=np.int64))
 
 
-__all__ = ["action_bytes", "placement", "unpack", "frame", "episode_seed"]
+__all__ = ["action_bytes", "placement", "trial_reset", "unpack", "frame", "episode_seed"]

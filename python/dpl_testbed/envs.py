@@ -6,14 +6,14 @@ import numpy as np
 from gymnasium import spaces
 
 from . import _core
-from ._arrays import action_bytes, episode_seed, frame, placement, unpack
+from ._arrays import action_bytes, episode_seed, frame, placement, trial_reset, unpack
 
 #: The registered environment id of each task.
 ENV_IDS = {"picking": "dpl/Picking-v0", "drawer": "dpl/Drawer-v0", "door": "dpl/Door-v0",
            "insertion": "dpl/Insertion-v0"}
 
 #: The keys ``reset(options=...)`` understands.
-RESET_OPTIONS = {"placement"}
+RESET_OPTIONS = {"placement", "trial"}
 
 
 def observation_space(image_size):
@@ -54,6 +54,8 @@ def check_options(options):
         raise ValueError(
             f"unknown reset options {sorted(unknown)}: known are {sorted(RESET_OPTIONS)}"
         )
+    if RESET_OPTIONS <= set(options or {}):
+        raise ValueError("reset options: a trial has its own placement; give one of the two")
 
 
 class DplEnv(gym.Env):
@@ -67,6 +69,13 @@ class DplEnv(gym.Env):
     physics blow-up), ``truncated`` at the task's time limit. ``reset(seed=s)`` gives the
     same episode bit for bit; ``options={"placement": (dx, dy)}`` places the props (default:
     drawn uniformly in the task's placement square from the seed).
+
+    ``options={"trial": t}``, ``t`` one of ``dpl_testbed.protocol_trials(...)``, starts that
+    trial of the evaluation protocol: its scene, placement and jerk window (a success
+    before the window's end drives on to it, as ``dpl eval``'s trials do; the episode then
+    terminates with the success standing). Made with ``blend_in=5`` (the profiles' value)
+    the episode is the one ``dpl eval`` runs for the same actions (``dpl_testbed.evaluate``
+    does all of it).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -79,6 +88,8 @@ class DplEnv(gym.Env):
         interpolation="cubic",
         gripper_input="predicted",
         gripper_widths=None,
+        blend_in=0,
+        hold=0,
     ):
         check_task(task)
         check_render_mode(render_mode, self.metadata)
@@ -86,7 +97,8 @@ class DplEnv(gym.Env):
         self.image_size = int(image_size)
         self.render_mode = render_mode
         self._core = _core.VecEnv(
-            task, 1, self.image_size, interpolation, gripper_input, gripper_widths, threads=1
+            task, 1, self.image_size, interpolation, gripper_input, gripper_widths,
+            threads=1, blend_in=int(blend_in), hold=int(hold),
         )
         self.observation_space = observation_space(self.image_size)
         self.action_space = action_space()
@@ -95,8 +107,12 @@ class DplEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         check_options(options)
-        where = placement((options or {}).get("placement"))
-        out = self._core.step(bytes(32), [(episode_seed(self.np_random), where)])
+        options = options or {}
+        if "trial" in options:
+            start = trial_reset(options["trial"])
+        else:
+            start = (episode_seed(self.np_random), placement(options.get("placement")))
+        out = self._core.step(bytes(32), [start])
         obs, _, _, _, infos = unpack(out, 1, self.image_size)
         self._ended = False
         return {k: v[0] for k, v in obs.items()}, infos[0]

@@ -8,7 +8,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from ._arrays import action_bytes, episode_seed, frame, placement, unpack
+from ._arrays import action_bytes, episode_seed, frame, placement, trial_reset, unpack
 from .envs import action_space, check_options, check_render_mode, check_task, observation_space
 
 
@@ -40,6 +40,8 @@ class DplVectorEnv(VectorEnv):
         interpolation="cubic",
         gripper_input="predicted",
         gripper_widths=None,
+        blend_in=0,
+        hold=0,
     ):
         check_task(task)
         check_render_mode(render_mode, self.metadata)
@@ -57,6 +59,8 @@ class DplVectorEnv(VectorEnv):
             gripper_input,
             gripper_widths,
             threads=threads,
+            blend_in=int(blend_in),
+            hold=int(hold),
         )
         self.single_observation_space = observation_space(self.image_size)
         self.single_action_space = action_space()
@@ -81,15 +85,26 @@ class DplVectorEnv(VectorEnv):
             return [placement(x) for x in p]
         return [placement(p)] * self.num_envs
 
+    def _trials(self, options):
+        trials = list((options or {})["trial"])
+        if len(trials) != self.num_envs:
+            raise ValueError(f"{len(trials)} trials for {self.num_envs} environments")
+        return [trial_reset(t) for t in trials]
+
     def reset(self, *, seed=None, options=None):
         """Resets every environment; ``options={"placement": p}`` places every
-        environment's props at ``p``, or environment k's at ``p[k]`` given a list of N."""
+        environment's props at ``p``, or environment k's at ``p[k]`` given a list of N;
+        ``options={"trial": [t0, …]}`` starts environment k on trial ``t[k]`` of
+        ``dpl_testbed.protocol_trials(...)`` (its later episodes are seeded as usual)."""
         check_options(options)
         seeds = self._seeds(seed)
         super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        where = self._placements(options)
-        resets = [(episode_seed(r), w) for r, w in zip(self._rngs, where)]
+        if "trial" in (options or {}):
+            resets = self._trials(options)
+        else:
+            where = self._placements(options)
+            resets = [(episode_seed(r), w) for r, w in zip(self._rngs, where)]
         out = self._core.step(bytes(32 * self.num_envs), resets)
         obs, _, _, _, infos = unpack(out, self.num_envs, self.image_size)
         self._autoreset[:] = False

@@ -6,11 +6,15 @@
 //! copy there.
 
 use dpl_testbed::closed_loop::controller::{CommandReplay, Controller, Step};
+use dpl_testbed::closed_loop::eval::{self, EvalOptions, TrialPlan};
+use dpl_testbed::closed_loop::metrics;
 use dpl_testbed::closed_loop::rollout::env::{
     self, Command, EnvOptions, Observation, Status, VecEnv,
 };
 use dpl_testbed::closed_loop::rollout::step_controllers;
 use dpl_testbed::pipeline::datasets::DemoSet;
+use dpl_testbed::pipeline::reproduce::profile::BLEND_IN;
+use dpl_testbed::pipeline::reproduce::protocol::{Family, MAX_SEEDS};
 use dpl_testbed::run::{check_task, load_run};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
@@ -63,20 +67,27 @@ fn choice<T: serde::de::DeserializeOwned>(what: &str, name: &str) -> PyResult<T>
         .map_err(|e| err(format!("{what} `{name}`: {e}")))
 }
 
-fn options(
+/// How the environments observe and act, from the constructor's keyword arguments.
+struct Looks<'a> {
     image_size: u32,
-    interpolation: &str,
-    gripper_input: &str,
+    interpolation: &'a str,
+    gripper_input: &'a str,
     gripper_widths: Option<(f64, f64)>,
-) -> PyResult<EnvOptions> {
-    let interpolation = choice("interpolation", interpolation)?;
-    let gripper_input = choice("gripper_input", gripper_input)?;
+    blend_in: usize,
+    hold: usize,
+}
+
+fn options(looks: &Looks<'_>) -> PyResult<EnvOptions> {
+    let interpolation = choice("interpolation", looks.interpolation)?;
+    let gripper_input = choice("gripper_input", looks.gripper_input)?;
     let default = EnvOptions::default();
     Ok(EnvOptions {
-        image_size,
+        image_size: looks.image_size,
         interpolation,
         gripper_input,
-        gripper_widths: gripper_widths.unwrap_or(default.gripper_widths),
+        gripper_widths: looks.gripper_widths.unwrap_or(default.gripper_widths),
+        blend_in: looks.blend_in,
+        hold: looks.hold,
     })
 }
 
@@ -90,8 +101,32 @@ struct PyVecEnv {
     time_limit: f64,
 }
 
-/// A reset of one environment: its seed and, optionally, its placement (dx, dy, yaw).
-type Reset = (u64, Option<(f64, f64, f64)>);
+/// A reset of one environment: its seed and, optionally, its placement (dx, dy, yaw); or
+/// an evaluation's trial (index, scene seed, placement, jerk window in s), as
+/// [`trial_plan`] lists them.
+#[derive(FromPyObject)]
+enum Reset {
+    Seeded((u64, Option<(f64, f64, f64)>)),
+    Trial(PlannedTrial),
+}
+
+/// A trial as it crosses to Python: (index, scene seed, placement (dx, dy, yaw), jerk
+/// window in s).
+type PlannedTrial = (usize, u64, (f64, f64, f64), f64);
+
+impl Reset {
+    fn command(&self) -> Command<'static> {
+        match *self {
+            Self::Seeded((seed, p)) => Command::Reset(seed, p.map(placement)),
+            Self::Trial((index, seed, p, jerk_window)) => Command::Trial(TrialPlan {
+                index,
+                seed,
+                placement: placement(p),
+                jerk_window,
+            }),
+        }
+    }
+}
 
 /// What one step returns, before Python turns it into numpy arrays.
 type StepOut<'py> = (
@@ -110,7 +145,7 @@ type StepOut<'py> = (
 impl PyVecEnv {
     #[new]
     #[allow(clippy::too_many_arguments)] // the keyword arguments of the Python constructor
-    #[pyo3(signature = (task, n, image_size = 64, interpolation = "cubic", gripper_input = "predicted", gripper_widths = None, threads = None))]
+    #[pyo3(signature = (task, n, image_size = 64, interpolation = "cubic", gripper_input = "predicted", gripper_widths = None, threads = None, blend_in = 0, hold = 0))]
     fn new(
         py: Python<'_>,
         task: &str,
@@ -120,8 +155,17 @@ impl PyVecEnv {
         gripper_input: &str,
         gripper_widths: Option<(f64, f64)>,
         threads: Option<usize>,
+        blend_in: usize,
+        hold: usize,
     ) -> PyResult<Self> {
-        let options = options(image_size, interpolation, gripper_input, gripper_widths)?;
+        let options = options(&Looks {
+            image_size,
+            interpolation,
+            gripper_input,
+            gripper_widths,
+            blend_in,
+            hold,
+        })?;
         let task = task.to_string();
         let inner = py
             .detach(move || VecEnv::new(&task, n, options, threads))
@@ -164,8 +208,8 @@ impl PyVecEnv {
     }
 
     /// One step: `actions` is N × 8 float32 (little-endian bytes); `resets[k]`, when not
-    /// None, is `(seed, placement)` and resets environment k instead of acting (its action
-    /// is ignored). Returns the images, joints, commands, torques and wrenches as bytes, then the
+    /// None, is `(seed, placement)` or a trial `(index, seed, placement, jerk_window)` and
+    /// resets environment k instead of acting (its action is ignored). Returns the images, joints, commands, torques and wrenches as bytes, then the
     /// rewards, terminated and truncated flags and the info dicts.
     fn step<'py>(
         &self,
@@ -189,7 +233,7 @@ impl PyVecEnv {
                     .iter()
                     .zip(actions.chunks_exact(8))
                     .map(|(r, a)| match r {
-                        Some((seed, p)) => Command::Reset(*seed, p.map(placement)),
+                        Some(r) => r.command(),
                         None => Command::Act(a),
                     })
                     .collect();
@@ -549,6 +593,75 @@ fn action_bounds() -> PyResult<(Vec<f32>, Vec<f32>)> {
     Ok((low.to_vec(), high.to_vec()))
 }
 
+/// The trials `dpl eval --trials TRIALS --seed SEED` runs on `task`, in order: (index,
+/// scene seed, placement (dx, dy, yaw), jerk window in s), the windows from the scripted
+/// demonstrator run at each placement (on `threads`, all cores by default).
+#[pyfunction]
+#[pyo3(signature = (task, seed, trials, threads = None))]
+fn trial_plan(
+    py: Python<'_>,
+    task: &str,
+    seed: u64,
+    trials: usize,
+    threads: Option<usize>,
+) -> PyResult<Vec<PlannedTrial>> {
+    let options = EvalOptions {
+        trials,
+        seed,
+        threads,
+        ..EvalOptions::default()
+    };
+    let plan = py
+        .detach(|| eval::trial_plan(task, &options))
+        .map_err(err)?;
+    Ok(plan
+        .iter()
+        .map(|t| {
+            let p = &t.placement;
+            (t.index, t.seed, (p.dx, p.dy, p.yaw), t.jerk_window)
+        })
+        .collect())
+}
+
+/// The placement seed of training seed `k` in a family of the evaluation protocol
+/// (`development`, `selection` or `test`; docs/evaluation.md).
+#[pyfunction]
+fn placement_seed(family: &str, k: usize) -> PyResult<u64> {
+    if k >= MAX_SEEDS {
+        return Err(err(format!(
+            "training seed {k}: the protocol has {MAX_SEEDS}"
+        )));
+    }
+    Ok(choice::<Family>("family", family)?.seed(k))
+}
+
+/// The 95 % Wilson score interval of `successes` of `trials` (`report.md`'s).
+#[pyfunction]
+fn wilson_interval(successes: usize, trials: usize) -> PyResult<(f64, f64)> {
+    if successes > trials {
+        return Err(err(format!("{successes} successes of {trials} trials")));
+    }
+    Ok(metrics::wilson_interval(successes, trials))
+}
+
+/// The two-sided p of Fisher's exact test of `a` successes of `n` against `b` of `m`
+/// (`report.md`'s).
+#[pyfunction]
+fn fisher_exact(a: usize, n: usize, b: usize, m: usize) -> PyResult<f64> {
+    if a > n || b > m {
+        return Err(err(format!(
+            "{a} of {n} against {b} of {m}: more successes than trials"
+        )));
+    }
+    Ok(metrics::fisher_exact(a, n, b, m))
+}
+
+/// The number of commands `dpl reproduce`'s profiles blend in from the measured pose.
+#[pyfunction]
+fn profile_blend_in() -> usize {
+    BLEND_IN
+}
+
 /// The tasks' names, in the paper's order.
 #[pyfunction]
 fn task_names() -> Vec<&'static str> {
@@ -621,6 +734,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(action_bounds, m)?)?;
     m.add_function(wrap_pyfunction!(task_names, m)?)?;
     m.add_function(wrap_pyfunction!(demos, m)?)?;
+    m.add_function(wrap_pyfunction!(trial_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(placement_seed, m)?)?;
+    m.add_function(wrap_pyfunction!(profile_blend_in, m)?)?;
+    m.add_function(wrap_pyfunction!(wilson_interval, m)?)?;
+    m.add_function(wrap_pyfunction!(fisher_exact, m)?)?;
     m.add("DplError", m.py().get_type::<DplError>())?;
     Ok(())
 }

@@ -6,6 +6,7 @@
 use super::controller::CommandReplay;
 use super::interpolation::Interpolation;
 use super::metrics::{jerk_sum, mean_std, pca, rms_jerk};
+pub use super::rollout::TrialPlan;
 use super::rollout::{
     BatchTrial, GripperInput, RolloutOptions, Trial, guarded, model_workers, rollout, rollout_batch,
 };
@@ -426,7 +427,7 @@ pub fn evaluate(
     };
     let windows: Vec<f64> = demos
         .iter()
-        .map(|d| d.as_ref().map_or(task.time_limit(), |d| d.duration))
+        .map(|d| jerk_window(task, d.as_ref().map(|d| d.duration)))
         .collect();
     let started = std::time::Instant::now();
     let mut trials = trials_on(ckpt, task, options, &setup, &windows)?;
@@ -631,6 +632,58 @@ pub fn references(
     })
 }
 
+/// The trials [`evaluate`] runs with `options` (its task, trials, seed and spread) on
+/// `task_name`, in trial order: their scenes and placements, and their jerk windows from
+/// the scripted demonstrator run at each placement (in parallel on `options.threads`).
+///
+/// ```no_run
+/// use dpl_testbed::closed_loop::eval::{EvalOptions, trial_plan};
+/// // The protocol's test trials of training seed 0 (docs/evaluation.md).
+/// let options = EvalOptions { trials: 36, seed: 20_000, ..EvalOptions::default() };
+/// let plan = trial_plan("drawer", &options)?;
+/// assert_eq!(plan.len(), 36);
+/// assert!(plan.iter().all(|t| t.jerk_window > 0.0));
+/// # Ok::<(), dpl_testbed::Error>(())
+/// ```
+pub fn trial_plan(task_name: &str, options: &EvalOptions) -> Result<Vec<TrialPlan>, Error> {
+    let task = dpl_tasks::task(task_name)?;
+    let task = task.as_ref();
+    let setup = TrialSetup::new(task, options)?;
+    let windows: Vec<f64> = setup.pool.install(|| {
+        (0..options.trials)
+            .into_par_iter()
+            .map(|i| {
+                let demo = run_demo(
+                    task,
+                    &setup.placements[i],
+                    setup.seeds[i],
+                    DemoOptions::default(),
+                );
+                jerk_window(task, demo.ok().map(|(_, rec, _)| demo_duration(&rec)))
+            })
+            .collect()
+    });
+    Ok((0..options.trials)
+        .map(|i| TrialPlan {
+            index: i,
+            seed: setup.seeds[i],
+            placement: setup.placements[i],
+            jerk_window: windows[i],
+        })
+        .collect())
+}
+
+/// A placement's jerk window: the scripted demonstration's duration there, or the task's
+/// time limit where the demonstrator failed.
+fn jerk_window(task: &dyn Task, demo_duration: Option<f64>) -> f64 {
+    demo_duration.unwrap_or_else(|| task.time_limit())
+}
+
+/// A recorded demonstration's duration (s): its first to its last sensor sample.
+fn demo_duration(rec: &dpl_tasks::Recording) -> f64 {
+    rec.tcp.len().saturating_sub(1) as f64 * rec.dt
+}
+
 /// The trials' placements and scene seeds, and the thread pool they run on.
 struct TrialSetup {
     placements: Vec<Placement>,
@@ -701,7 +754,7 @@ fn demo_reference(
         .map(|t| [t[0] as f64, t[1] as f64, t[2] as f64])
         .collect();
     let factor = ((control_dt / rec.dt).round() as usize).max(1);
-    let duration = p.len().saturating_sub(1) as f64 * rec.dt;
+    let duration = demo_duration(&rec);
     let replay = guarded(index, seed, placement, || {
         let mut controller = CommandReplay::new(rec.downsample(factor).commands)?;
         rollout(

@@ -14,7 +14,7 @@
 //! tile is byte for byte the frame rendered alone.
 
 use super::episode::{Episode, Views};
-use super::trial::{GripperInput, RolloutOptions, Trial};
+use super::trial::{GripperInput, RolloutOptions, Trial, TrialPlan};
 use crate::Error;
 use crate::closed_loop::controller::{Control, Controller, Step};
 use crate::closed_loop::interpolation::Interpolation;
@@ -49,6 +49,12 @@ pub struct EnvOptions {
     /// normalised over them for the hysteresis (`dpl eval` uses the model's training
     /// range: [`crate::closed_loop::controller::Controller::gripper_widths`]).
     pub gripper_widths: (f64, f64),
+    /// Blend the first this many actions in from the measured pose, as `dpl eval
+    /// --blend-in` does (`dpl reproduce`'s profiles: 5); 0: every action as given.
+    pub blend_in: usize,
+    /// Hold the first this many actions at the start pose before the blend-in, as `dpl
+    /// eval --hold` does; 0: none.
+    pub hold: usize,
 }
 
 impl Default for EnvOptions {
@@ -58,6 +64,8 @@ impl Default for EnvOptions {
             interpolation: Interpolation::default(),
             gripper_input: GripperInput::default(),
             gripper_widths: (0.0, panda::MAX_WIDTH),
+            blend_in: 0,
+            hold: 0,
         }
     }
 }
@@ -184,6 +192,8 @@ struct Running {
     end: Option<End>,
     placement: Placement,
     seed: u64,
+    /// The trial's index in its evaluation (0 outside one).
+    index: usize,
     trial: Option<Box<Trial>>,
 }
 
@@ -249,10 +259,44 @@ impl Env {
             Some(p) => p,
             None => self.default_placement(seed)?,
         };
+        self.start(TrialPlan {
+            index: 0,
+            seed,
+            placement,
+            jerk_window: 0.0,
+        })
+    }
+
+    /// Starts the episode of an evaluation's trial ([`crate::closed_loop::eval::trial_plan`]):
+    /// its scene, placement and jerk window, so that with the evaluation's options (its
+    /// interpolation, blend-in and hold) and the same actions it is the trial `dpl eval`
+    /// runs, bit for bit. A success before the window's end drives on to it (the episode
+    /// ends there, terminated, with the success standing), as the evaluation's trials do.
+    pub fn begin_trial(&mut self, plan: &TrialPlan) -> Result<(), Error> {
+        let limit = self.task.time_limit();
+        if !(plan.jerk_window >= 0.0 && plan.jerk_window <= limit) {
+            return Err(Error::Run(format!(
+                "a trial's jerk window is a duration within the task's time limit ({limit} s), \
+                 not {} s",
+                plan.jerk_window
+            )));
+        }
+        self.start(*plan)
+    }
+
+    fn start(&mut self, plan: TrialPlan) -> Result<(), Error> {
+        let TrialPlan {
+            index,
+            seed,
+            placement,
+            jerk_window,
+        } = plan;
         let options = RolloutOptions {
             interpolation: self.options.interpolation,
             gripper_input: self.options.gripper_input,
-            jerk_window: 0.0,
+            jerk_window,
+            blend_in: self.options.blend_in,
+            hold: self.options.hold,
             ..RolloutOptions::default()
         };
         self.running = None;
@@ -263,6 +307,7 @@ impl Env {
             end: None,
             placement,
             seed,
+            index,
             trial: None,
         });
         Ok(())
@@ -363,9 +408,10 @@ impl Env {
                 End::Success => None,
                 End::TimeLimit(k) | End::Fault(k) => Some(k),
             };
-            let trial = running
-                .episode
-                .finish(0, running.seed, &running.placement, failure);
+            let trial =
+                running
+                    .episode
+                    .finish(running.index, running.seed, &running.placement, failure);
             running.trial = Some(Box::new(trial));
         }
         let scene = running.episode.scene();
@@ -405,6 +451,8 @@ impl Env {
 pub enum Command<'a> {
     /// Start an episode from this seed (and placement).
     Reset(u64, Option<Placement>),
+    /// Start an evaluation's trial ([`Env::begin_trial`]).
+    Trial(TrialPlan),
     /// Apply this action.
     Act(&'a [f32]),
 }
@@ -492,6 +540,7 @@ impl VecEnv {
                 .map(|(env, c)| {
                     guard(|| match *c {
                         Command::Reset(seed, placement) => env.begin(seed, placement),
+                        Command::Trial(plan) => env.begin_trial(&plan),
                         Command::Act(action) => env.act(action),
                     })
                 })
@@ -575,6 +624,28 @@ mod tests {
         CommandReplay::new(rec.downsample(5).commands).unwrap()
     }
 
+    /// Steps the one environment of `vec` with `controller`'s commands, from the step
+    /// that gave `out`, until its episode ends; its last status.
+    fn drive_to_end(
+        vec: &mut VecEnv,
+        controller: &mut CommandReplay,
+        mut out: Vec<(Observation, Status)>,
+    ) -> Status {
+        let none = RawObservation {
+            image: &[],
+            commands: &[],
+            joints: &[],
+            torques: &[],
+        };
+        while out[0].1.trial.is_none() {
+            let Step::Command(c) = controller.step(&none).unwrap() else {
+                panic!("a finite replay")
+            };
+            out = vec.step(&[Command::Act(&c.commands)]).unwrap();
+        }
+        out.swap_remove(0).1
+    }
+
     /// An environment driven by the scripted replay's actions gives the trial
     /// `rollout` gives the same replay, bit for bit, and refuses to go on once it ended.
     #[test]
@@ -598,22 +669,10 @@ mod tests {
             super::super::rollout(task, &placement, 0, seed, &mut alone, None, rollout_options)
                 .unwrap();
         assert!(expected.success);
-        let mut out = vec.step(&[Command::Reset(seed, None)]).unwrap();
+        let out = vec.step(&[Command::Reset(seed, None)]).unwrap();
         assert_eq!(out[0].0.image.len(), 64 * 64 * 3);
         controller.reset();
-        let none = RawObservation {
-            image: &[],
-            commands: &[],
-            joints: &[],
-            torques: &[],
-        };
-        while out[0].1.trial.is_none() {
-            let Step::Command(c) = controller.step(&none).unwrap() else {
-                panic!("a finite replay")
-            };
-            out = vec.step(&[Command::Act(&c.commands)]).unwrap();
-        }
-        let (_, status) = &out[0];
+        let status = &drive_to_end(&mut vec, &mut controller, out);
         assert!(status.success && status.terminated && !status.truncated);
         let json = |t: &Trial| serde_json::to_string(t).unwrap();
         assert_eq!(json(status.trial.as_deref().unwrap()), json(&expected));
@@ -621,6 +680,62 @@ mod tests {
         assert!(again.to_string().contains("call reset()"), "{again}");
         let bad = vec.step(&[Command::Reset(seed, None), Command::Reset(seed, None)]);
         assert!(bad.is_err());
+    }
+
+    /// A trial started with [`Command::Trial`] in an environment that blends in is the
+    /// trial `rollout` runs with that jerk window and blend-in, bit for bit: its success
+    /// drives on to the window's end, and it keeps its index. A window that is not a
+    /// duration is refused.
+    #[test]
+    fn a_planned_trial_is_the_rollout_with_its_window_and_blend_in() {
+        let task = dpl_tasks::static_task("drawer").unwrap();
+        let env = Env::new("drawer", EnvOptions::default()).unwrap();
+        let plan = TrialPlan {
+            index: 3,
+            seed: 29,
+            placement: env.default_placement(29).unwrap(),
+            jerk_window: 9.0,
+        };
+        let mut controller = replay(task, &plan.placement, plan.seed);
+        let options = EnvOptions {
+            gripper_widths: controller.gripper_widths(),
+            image_size: 0,
+            blend_in: 5,
+            ..EnvOptions::default()
+        };
+        let rollout_options = RolloutOptions {
+            jerk_window: plan.jerk_window,
+            blend_in: 5,
+            ..RolloutOptions::default()
+        };
+        let mut alone = replay(task, &plan.placement, plan.seed);
+        let expected = super::super::rollout(
+            task,
+            &plan.placement,
+            plan.index,
+            plan.seed,
+            &mut alone,
+            None,
+            rollout_options,
+        )
+        .unwrap();
+        assert!(expected.success && expected.duration < plan.jerk_window - 1.0);
+        let mut vec = VecEnv::new("drawer", 1, options, Some(1)).unwrap();
+        let out = vec.step(&[Command::Trial(plan)]).unwrap();
+        let status = &drive_to_end(&mut vec, &mut controller, out);
+        assert!(status.success && status.terminated);
+        assert!(status.time >= plan.jerk_window - 1e-9, "{}", status.time);
+        let json = |t: &Trial| serde_json::to_string(t).unwrap();
+        assert_eq!(json(status.trial.as_deref().unwrap()), json(&expected));
+        assert_eq!(status.trial.as_ref().unwrap().index, 3);
+        for window in [-1.0, f64::NAN, f64::INFINITY, 12.5] {
+            let bad = TrialPlan {
+                jerk_window: window,
+                ..plan
+            };
+            let e = vec.step(&[Command::Trial(bad)]).unwrap_err();
+            assert!(e.to_string().contains("jerk window"), "{e}");
+        }
     }
 
     #[test]

@@ -39,7 +39,7 @@ mod trial;
 pub use batch::{BatchTrial, Fault, model_workers, rollout_batch, step_controllers};
 pub use episode::{GRIPPER_CLOSE, GRIPPER_OPEN};
 pub use phases::{PhaseTimes, phase_times, reset_phase_times};
-pub use trial::{GripperInput, RolloutOptions, Trial};
+pub use trial::{GripperInput, RolloutOptions, Trial, TrialPlan};
 
 use crate::Error;
 use crate::closed_loop::controller::Controller;

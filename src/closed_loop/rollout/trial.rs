@@ -159,3 +159,21 @@ impl Trial {
 pub(super) fn nan() -> f64 {
     f64::NAN
 }
+
+/// One trial as [`crate::closed_loop::eval::evaluate`] runs it, for a controller stepped
+/// from elsewhere ([`super::env::Env::begin_trial`], the gymnasium environments'
+/// `reset(options={"trial": …})`): the same scene, placement and jerk window, with the
+/// evaluation's options and the same commands, give the same episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrialPlan {
+    /// The trial's index in its evaluation.
+    pub index: usize,
+    /// The scene's seed.
+    pub seed: u64,
+    /// Where the props are.
+    pub placement: Placement,
+    /// The trial's jerk window (s): the scripted demonstration's duration at this
+    /// placement (the task's time limit where the demonstrator fails). The RMS jerk is
+    /// taken over it, and a trial that succeeds earlier drives on to its end.
+    pub jerk_window: f64,
+}
