@@ -70,6 +70,14 @@ def test_a_trial_reset_from_the_env_is_that_trial(smoke_run, dpl_eval):
     assert {k: info["episode"][k] for k in KEYS if k != "seed"} == {
         k: e[k] for k in KEYS if k != "seed"
     }
+    # A vector environment starts environment k on trial k.
+    trials = dpl_testbed.protocol_trials("picking", n=2)
+    envs = gym.make_vec("dpl/Picking-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        image_size=0, blend_in=5)
+    _, infos = envs.reset(options={"trial": trials})
+    assert [envs.info_of(infos, k)["seed"] for k in range(2)] == [t["seed"] for t in trials]
+    with pytest.raises(ValueError, match="1 trials for 2 environments"):
+        envs.reset(options={"trial": trials[:1]})
 
 
 def test_the_scripted_demonstrator_scores_every_test_trial():

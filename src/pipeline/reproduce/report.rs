@@ -406,6 +406,15 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         },
         Family::Selection.seed(0)
     );
+    if s.placements == Family::Test {
+        let _ = writeln!(
+            r,
+            "A policy of your own on the same trials, for a paired comparison with a cell here: `dpl_testbed.evaluate(policy, task, training_seed=k, blend_in={})` from Python, or `dpl eval --run RUN --task TASK --seed {} + k --blend-in {}` for a `dpl` run (docs/python.md, *Scoring a policy*).\n",
+            s.blend_in,
+            Family::Test.seed(0),
+            s.blend_in
+        );
+    }
     if s.blend_in > 0 {
         let _ = writeln!(
             r,
@@ -851,6 +860,8 @@ mod tests {
             own.contains("comes from *test* placements (seeds 20000"),
             "{own}"
         );
+        let yours = "`dpl_testbed.evaluate(policy, task, training_seed=k, blend_in=5)`";
+        assert!(own.contains(yours), "{own}");
         let changed = ProfileSettings {
             epochs: 3,
             ..Profile::Smoke.settings()
@@ -876,6 +887,7 @@ mod tests {
             "{r}"
         );
         assert!(!r.contains("*test* placements"), "{r}");
+        assert!(!r.contains("dpl_testbed.evaluate"), "{r}");
     }
 
     #[test]
