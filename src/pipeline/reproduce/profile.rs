@@ -16,11 +16,13 @@ pub enum Profile {
     /// the checkpoint of epochs 35, 40, 45 or 50 chosen by 8 closed-loop trials, 36 trials
     /// per task × model, each trial's first [`BLEND_IN`] commands blended in from the
     /// measured pose (16–20 minutes for the three tasks on a 2-core AMD EPYC, by sitting;
-    /// docs/performance.md). Two settings differ from
+    /// docs/performance.md). Three settings differ from
     /// Table I / eipl because they matter in so short a training (measured for (iii), drawer, 36 trials, training seeds 0 and 1):
     /// a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs: 16 and 10
-    /// successes against 11 and 0), and the learning rate decayed on a cosine instead of
-    /// held (at 55 epochs: 15 and 33; held, seed 0: 5). The selection is there because the
+    /// successes against 11 and 0), the learning rate decayed on a cosine instead of
+    /// held (at 55 epochs: 15 and 33; held, seed 0: 5), and a joint-input noise of 0.2
+    /// of the range instead of 0.1 (all three tasks: 152 of 216 against 141; the drawer
+    /// 49 against 42). The selection is there because the
     /// closed loop of so short a training swings from epoch to epoch, and its validation
     /// loss does not tell (measured at 55 epochs, (iii), seeds 0 and 2: the snapshots of
     /// epochs 35–55 succeeded in 8–19 and 0–15 of 36 trials; 12 selection trials picked
@@ -61,6 +63,14 @@ pub struct ProfileSettings {
     pub lr_schedule: LrSchedule,
     /// Soft-argmax temperature of the attention encoder.
     pub temperature: f64,
+    /// Training's Gaussian noise on the joint-like inputs (commands, joints, the other
+    /// modality) as a fraction of their normalised range (`train.noise.joint_noise`): what
+    /// makes a model read its reach from the image rather than from the joint history.
+    /// Quick and standard take [`QUICK_JOINT_NOISE`], paper and smoke eipl's 0.1. Absent in
+    /// directories begun before it was a setting, which trained with 0.1 and read it (so
+    /// quick and standard refuse them).
+    #[serde(default = "eipl_joint_noise")]
+    pub joint_noise: f64,
     /// Closed-loop trials per task × model × seed.
     pub trials: usize,
     /// Keep a snapshot every this many epochs and evaluate the one chosen by closed-loop
@@ -96,6 +106,17 @@ fn every_epoch() -> usize {
     1
 }
 
+/// The training's default joint-input noise (`dpl_model::NoiseConfig`'s, eipl's 0.1).
+fn eipl_joint_noise() -> f64 {
+    dpl_model::data::NoiseConfig::new().joint_noise
+}
+
+/// The quick and standard profiles' joint-input noise: chosen at development placements
+/// only ((iii), training seeds 0 and 1, 36 trials a cell, by a rule written before either
+/// arm ran: 152 successes of 216 against 0.1's 141, the drawer 49 against 42;
+/// docs/evaluation.md, "Joint-input noise 0.2 instead of 0.1").
+pub const QUICK_JOINT_NOISE: f64 = 0.2;
+
 fn test_family() -> Family {
     Family::Test
 }
@@ -112,6 +133,7 @@ impl Profile {
                 learning_rate: 3e-3,
                 lr_schedule: LrSchedule::Cosine,
                 temperature: 1e-2,
+                joint_noise: QUICK_JOINT_NOISE,
                 trials: 36,
                 select_every: 5,
                 select_from: 35,
@@ -133,6 +155,7 @@ impl Profile {
                 learning_rate: 1e-3,
                 lr_schedule: LrSchedule::Constant,
                 temperature: 1e-4,
+                joint_noise: eipl_joint_noise(),
                 trials: 36,
                 select_every: 100,
                 select_from: 500,
@@ -150,6 +173,7 @@ impl Profile {
                 learning_rate: 3e-3,
                 lr_schedule: LrSchedule::Cosine,
                 temperature: 1e-2,
+                joint_noise: eipl_joint_noise(),
                 trials: 2,
                 select_every: 1,
                 select_from: 1,
@@ -223,7 +247,8 @@ impl ProfileSettings {
     }
 
     /// The `--set` overrides a training run of these settings gets (`dpl train`): its
-    /// seed, batch size, learning rate and schedule, and the attention's temperature.
+    /// seed, batch size, learning rate and schedule, the attention's temperature, the
+    /// validation cadence and the joint-input noise.
     ///
     /// ```
     /// use dpl_testbed::pipeline::reproduce::Profile;
@@ -239,6 +264,7 @@ impl ProfileSettings {
             format!("model.temperature={}", self.temperature),
             format!("train.lr_schedule={}", self.lr_schedule.name()),
             format!("train.validate_every={}", self.validate_every),
+            format!("train.noise.joint_noise={}", self.joint_noise),
         ]
     }
 
@@ -293,7 +319,7 @@ impl ProfileSettings {
     /// Refuses settings no run could have: no demonstrations to train on, an image side
     /// outside 8–256 px, no epoch, batch, trial or validation cadence, a rate or
     /// temperature that is not a positive number, a selection window that holds fewer
-    /// than two candidates.
+    /// than two candidates, a joint-input noise that is negative or not finite.
     pub fn check(&self) -> Result<(), Error> {
         let bad = |what: &str| Err(Error::Run(format!("profile settings: {what}")));
         if self.demos < MIN_DEMOS {
@@ -319,6 +345,12 @@ impl ProfileSettings {
             if !(v.is_finite() && v > 0.0) {
                 return bad(&format!("{name} = {v} (a positive number)"));
             }
+        }
+        if !(self.joint_noise.is_finite() && self.joint_noise >= 0.0) {
+            return bad(&format!(
+                "joint_noise = {} (a number ≥ 0)",
+                self.joint_noise
+            ));
         }
         if self.select_every > 0
             && (self.select_trials == 0
@@ -411,6 +443,46 @@ mod tests {
         assert_eq!((s12.epochs, s12.select_every, s12.select_from), (2, 1, 1));
     }
 
+    /// Each profile's joint noise and a study's are what their trainings get (the other
+    /// noise terms stay the training's defaults), and a directory begun before the setting
+    /// existed reads the 0.1 it trained with.
+    #[test]
+    fn the_joint_noise_reaches_the_training_and_older_directories_read_the_default() {
+        use crate::run::config::{ConfigSources, RunConfig, resolve_config};
+        use dpl_model::data::NoiseConfig;
+        let trained = |s: &ProfileSettings| {
+            let defaults = RunConfig::new(
+                dpl_model::Variant::Single,
+                4,
+                32,
+                dpl_tasks::Modality::Torques,
+            );
+            let sources = ConfigSources {
+                set: s.overrides(0),
+                ..Default::default()
+            };
+            resolve_config(defaults, &sources).unwrap().train.noise
+        };
+        for p in [Profile::Paper, Profile::Smoke] {
+            assert_eq!(trained(&p.settings()), NoiseConfig::new(), "{p:?}");
+        }
+        for p in [Profile::Quick, Profile::Standard] {
+            let noise = trained(&p.settings());
+            assert_eq!(noise.joint_noise, 0.2, "{p:?}");
+            assert_eq!(noise.with_joint_noise(0.1), NoiseConfig::new(), "{p:?}");
+        }
+        let smoke = Profile::Smoke.settings();
+        let study = smoke.with_changes(&["joint_noise=0.25".into()]).unwrap();
+        assert_eq!(trained(&study).joint_noise, 0.25);
+        // A directory begun before the setting existed trained with 0.1 and reads it.
+        for p in [Profile::Quick, Profile::Smoke] {
+            let mut older = serde_json::to_value(p.settings()).unwrap();
+            older.as_object_mut().unwrap().remove("joint_noise");
+            let read: ProfileSettings = serde_json::from_value(older).unwrap();
+            assert_eq!(read.joint_noise, 0.1, "{p:?}");
+        }
+    }
+
     #[test]
     fn changes_apply_in_order_and_bad_ones_name_the_key_or_value() {
         let quick = Profile::Quick.settings();
@@ -450,6 +522,8 @@ mod tests {
             ("epochs=0", "epochs = 0"),
             ("validate_every=0", "validate_every = 0"),
             ("temperature=0", "temperature = 0"),
+            ("joint_noise=-0.1", "joint_noise = -0.1"),
+            ("joint_noise=nan", "joint_noise = NaN"),
             ("image_size=4", "image_size = 4"),
             ("demos=5", "demos = 5"),
             // The window 35..50 holds no candidate after epoch 30.

@@ -357,7 +357,7 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
     }
     let _ = writeln!(
         r,
-        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {} schedule, soft-argmax temperature {}, the validation loss {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
+        "{} demonstrations per task at {}×{} px; {} epochs (batch {}, lr {}, {} schedule, soft-argmax temperature {}, joint-input noise σ {} of the range, the validation loss {}); {} closed-loop trials per task × model × seed; {} seed(s). {}\n",
         s.demos,
         s.image_size,
         s.image_size,
@@ -366,6 +366,7 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
         s.learning_rate,
         s.lr_schedule.name(),
         s.temperature,
+        s.joint_noise,
         validation_cadence(s.validate_every),
         s.trials,
         input.seeds,
