@@ -125,6 +125,7 @@ fn check_report(a: &Path) -> String {
         serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
     assert_eq!(results["profile"], "smoke");
     assert_eq!(results["settings"]["protocol"], 2);
+    assert_eq!(results["settings"]["scenes"], dpl_tasks::SCENES_VERSION);
     assert!(
         results["machine"]["cpu"].is_string() && results["machine"]["threads"].as_u64() > Some(0)
     );

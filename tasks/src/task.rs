@@ -323,6 +323,11 @@ pub static TASKS: [&'static dyn Task; 4] = [
     &crate::insertion::Insertion,
 ];
 
+/// The version of the task scenes and cameras: what a reproduction's directory records, so
+/// that one begun with other scenes is refused rather than mixed. 1: until picking had its
+/// own camera (every task but the drawer and the door shared the front camera); 2: since.
+pub const SCENES_VERSION: u32 = 2;
+
 /// Every task: the paper's three in its order, then insertion.
 pub fn tasks() -> Vec<Box<dyn Task>> {
     vec![

@@ -456,5 +456,13 @@ mod tests {
             .to_string();
         assert!(refused.contains("validate_every 1 → 5"), "{refused}");
         claim_stamped_without(dir.path(), Profile::Smoke, &settings, "validate_every").unwrap();
+        // Every profile refuses a directory from before the scenes were recorded: its
+        // picking images came from the shared front camera.
+        for profile in [Profile::Smoke, Profile::Quick] {
+            let refused = claim_stamped_without(dir.path(), profile, &profile.settings(), "scenes")
+                .unwrap_err()
+                .to_string();
+            assert!(refused.contains("scenes 1 → 2"), "{refused}");
+        }
     }
 }

@@ -94,6 +94,11 @@ pub struct ProfileSettings {
     pub blend_in: usize,
     /// The version of the evaluation protocol (its placement-seed families).
     pub protocol: u32,
+    /// The version of the task scenes and cameras ([`dpl_tasks::SCENES_VERSION`]). Absent
+    /// in directories begun before it was recorded, whose picking images came from the
+    /// shared front camera: they read 1 and are refused.
+    #[serde(default = "first_scenes")]
+    pub scenes: u32,
     /// The family the evaluation's trials (and the references beside them) draw their
     /// placements from: `test` for every profile; `development` for a study that chooses
     /// settings (`dpl reproduce --placements development`), whose report says it is not a
@@ -103,6 +108,10 @@ pub struct ProfileSettings {
 }
 
 fn every_epoch() -> usize {
+    1
+}
+
+fn first_scenes() -> u32 {
     1
 }
 
@@ -141,6 +150,7 @@ impl Profile {
                 validate_every: 5,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
+                scenes: dpl_tasks::SCENES_VERSION,
                 placements: Family::Test,
             },
             Self::Standard => ProfileSettings {
@@ -163,6 +173,7 @@ impl Profile {
                 validate_every: 10,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
+                scenes: dpl_tasks::SCENES_VERSION,
                 placements: Family::Test,
             },
             Self::Smoke => ProfileSettings {
@@ -181,6 +192,7 @@ impl Profile {
                 validate_every: 1,
                 blend_in: BLEND_IN,
                 protocol: PROTOCOL_VERSION,
+                scenes: dpl_tasks::SCENES_VERSION,
                 placements: Family::Test,
             },
         }
@@ -270,8 +282,8 @@ impl ProfileSettings {
 
     /// These settings with `changes` (`key=value`, `dpl reproduce --set`) applied in order:
     /// a study at development placements of a setting the profile might take. The keys are
-    /// the fields of [`ProfileSettings`] but `protocol` and `placements` (`--placements`
-    /// says where trials draw from); values are parsed and type-checked as `dpl train
+    /// the fields of [`ProfileSettings`] but `protocol`, `scenes` (what the code is) and
+    /// `placements` (`--placements` says where trials draw from); values are parsed and type-checked as `dpl train
     /// --set` does (TOML, else a string: `lr_schedule=constant`). An unknown key, a value of the wrong kind or a
     /// combination no run could have ([`ProfileSettings::check`]) is refused, naming it.
     ///
@@ -291,7 +303,7 @@ impl ProfileSettings {
             .as_table()
             .into_iter()
             .flat_map(|t| t.keys())
-            .filter(|k| !matches!(k.as_str(), "protocol" | "placements"))
+            .filter(|k| !matches!(k.as_str(), "protocol" | "scenes" | "placements"))
             .cloned()
             .collect();
         for change in changes {
@@ -515,6 +527,7 @@ mod tests {
         for (change, named) in [
             ("epoch=30", "`epoch` is not a setting"),
             ("protocol=1", "`protocol` is not a setting"),
+            ("scenes=1", "`scenes` is not a setting"),
             ("placements=test", "`placements` is not a setting"),
             ("epochs", "expected key=value"),
             ("epochs=-3", "epochs=-3"),

@@ -10,6 +10,7 @@ mod success;
 use crate::script::Script;
 use crate::task::{Task, TaskScene};
 use crate::{FailureKind, Placement, TaskError};
+use dpl_sim::render::Camera;
 use rand_chacha::ChaCha8Rng;
 
 /// The pick object URDF shipped in `assets/props/`.
@@ -45,6 +46,23 @@ impl Task for Picking {
 
     fn time_limit(&self) -> f64 {
         10.0
+    }
+
+    /// From the front and above, 0.7 m from the cube: the 8-cm square spans ~10 × 8 px
+    /// of 64 (the shared front camera, 1.2 m away, showed it as 5.0 × 3.4 px and the cube as
+    /// 3 px, and models trained on it closed the hand at one point wherever the cube was).
+    /// The hand is in view from 12 cm above the grasp through the lift; the ready pose is
+    /// above the image. Chosen by geometry and adopted by a development-placement study
+    /// (docs/evaluation.md, "A picking camera that frames the workspace").
+    fn camera(&self, size: u32) -> Camera {
+        Camera::new(
+            [0.85, 0.0, 0.62],
+            [0.45, 0.0, 0.08],
+            [0.0, 0.0, 1.0],
+            40.0,
+            size,
+            size,
+        )
     }
 
     fn prop_state_names(&self) -> &'static [&'static str] {
