@@ -233,7 +233,9 @@ pub trait Task: std::fmt::Debug + Send + Sync {
     fn time_limit(&self) -> f64;
     /// Names of the prop-state values ([`Task::prop_state`]).
     fn prop_state_names(&self) -> &'static [&'static str];
-    /// The task camera at `size` × `size` pixels.
+    /// The task camera at `size` × `size` pixels. The default, from the front 1.2 m from
+    /// the square's centre, suits large props; every task here has its own, which frames
+    /// its props (`tasks/tests/camera.rs`).
     fn camera(&self, size: u32) -> Camera {
         Camera::new(
             [1.3, 0.0, 0.85],
@@ -325,7 +327,7 @@ pub static TASKS: [&'static dyn Task; 4] = [
 
 /// The version of the task scenes and cameras: what a reproduction's directory records, so
 /// that one begun with other scenes is refused rather than mixed. 1: until picking had its
-/// own camera (every task but the drawer and the door shared the front camera); 2: since.
+/// own camera (it used the trait's default front camera, 1.2 m from the cube); 2: since.
 pub const SCENES_VERSION: u32 = 2;
 
 /// Every task: the paper's three in its order, then insertion.
