@@ -19,14 +19,7 @@ pub enum CameraKind {
 
 /// The task camera of the scenes without a task.
 fn default_task_camera(size: u32) -> Camera {
-    Camera::new(
-        [1.3, 0.0, 0.85],
-        [0.32, 0.0, 0.25],
-        [0.0, 0.0, 1.0],
-        52.0,
-        size,
-        size,
-    )
+    Camera::square_z_up([1.3, 0.0, 0.85], [0.32, 0.0, 0.25], 52.0, size)
 }
 
 impl CameraKind {
@@ -35,14 +28,9 @@ impl CameraKind {
         match (self, task) {
             (Self::Task, Some(t)) => t.camera(size),
             (Self::Task, None) => default_task_camera(size),
-            (Self::Birdseye, _) => Camera::new(
-                [1.3, 1.0, 1.2],
-                [0.3, 0.0, 0.2],
-                [0.0, 0.0, 1.0],
-                50.0,
-                size,
-                size,
-            ),
+            (Self::Birdseye, _) => {
+                Camera::square_z_up([1.3, 1.0, 1.2], [0.3, 0.0, 0.2], 50.0, size)
+            }
         }
     }
 

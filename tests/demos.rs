@@ -36,6 +36,13 @@ fn demos_writes_a_dataset_and_never_overwrites_one() {
     let train = dpl_tasks::dataset::read_split(&out, dpl_tasks::Split::Train).unwrap();
     assert_eq!(train.manifest.sequences, 5);
     assert_eq!(train.manifest.image_size, 32);
+    // The camera the images came from is recorded, for the checkpoints trained on them.
+    let manifest = dpl_tasks::dataset::read_manifest(&out).unwrap();
+    let task = dpl_tasks::task(&manifest.task).unwrap();
+    assert_eq!(
+        manifest.camera,
+        Some(dpl_tasks::camera_description(task.as_ref()))
+    );
     let before = std::fs::read(out.join("train/joints.npy")).unwrap();
     let again = dpl(&args);
     let stderr = String::from_utf8_lossy(&again.stderr);

@@ -59,6 +59,7 @@ fn untrained(data: &Path, out: &Path) -> Checkpoint {
             control_hz: 10.0,
             dataset: data.display().to_string(),
             modality: "torques".into(),
+            camera: None,
         },
         false,
     )

@@ -363,6 +363,12 @@ fn insertion_trains_and_runs_on_the_wrench() {
         );
         let ckpt = dpl_model::Checkpoint::load(&run.join("model.ckpt")).unwrap();
         assert_eq!(ckpt.meta.task.modality, name);
+        // The dataset's camera travels into the checkpoint (and `eval` below accepts it).
+        let task = dpl_tasks::task(&ckpt.meta.task.name).unwrap();
+        assert_eq!(
+            ckpt.meta.task.camera,
+            Some(dpl_tasks::camera_description(task.as_ref()))
+        );
         assert_eq!(ckpt.meta.model.other_dim, width);
         assert_eq!(ckpt.meta.normalization.torques.len(), width);
         let json = tmp.path().join(format!("eval{width}.json"));

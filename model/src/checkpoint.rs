@@ -82,6 +82,12 @@ pub struct TaskMetadata {
     /// this field held the joint torques and read as `torques`.
     #[serde(default = "torques_modality")]
     pub modality: String,
+    /// The camera the training images came from, in the dataset's words (the testbed
+    /// records the task camera's pose and field of view); a closed loop renders from the
+    /// same one. Absent in checkpoints written before it was recorded and where the dataset
+    /// does not say.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<String>,
 }
 
 /// What checkpoints without [`TaskMetadata::modality`] held in the other modality.

@@ -43,6 +43,7 @@ fn a_checkpoint_without_a_newer_training_setting_loads_with_its_default() {
         control_hz: 10.0,
         dataset: "moving blob".into(),
         modality: "torques".into(),
+        camera: None,
     };
     let bytes = Checkpoint::from_trainer(&trainer, &task, true)
         .unwrap()

@@ -24,6 +24,7 @@ fn task() -> TaskMetadata {
         control_hz: 10.0,
         dataset: "moving blob".into(),
         modality: "torques".into(),
+        camera: None,
     }
 }
 

@@ -276,6 +276,7 @@ fn untrained_checkpoint(task: &dyn dpl_tasks::Task) -> Result<Checkpoint, Error>
         control_hz: 10.0,
         dataset: "bench".into(),
         modality: dpl_tasks::Modality::Torques.name().into(),
+        camera: Some(dpl_tasks::camera_description(task)),
     };
     Ok(Checkpoint::from_trainer(&trainer, &meta, false)?)
 }

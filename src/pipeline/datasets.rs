@@ -52,6 +52,7 @@ impl DemoSet {
                 .filter(|s| demos.iter().any(|d| split_name(d.placement.split) == *s))
                 .map(String::from)
                 .collect(),
+            camera: Some(dpl_tasks::camera_description(task)),
         };
         let prop_names = task
             .prop_state_names()

@@ -76,6 +76,7 @@ pub fn load_training_data(dir: &Path, modality: Option<Modality>) -> Result<Trai
         control_hz: manifest.model_hz,
         dataset: dir.display().to_string(),
         modality: modality.name().to_string(),
+        camera: manifest.camera.clone(),
     };
     Ok(TrainingData {
         manifest,

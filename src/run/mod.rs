@@ -91,20 +91,59 @@ pub fn checkpoint_modality(name: &str) -> Result<dpl_tasks::Modality, Error> {
         .map_err(|e| Error::Run(format!("the checkpoint's {e}")))
 }
 
-/// Refuses to use `ckpt` on a task other than the one it was trained on.
+/// Refuses to use `ckpt` on a task other than the one it was trained on, or from a camera
+/// other than the one its training images came from ([`check_camera`]).
 pub fn check_task(ckpt: &Checkpoint, task: &str) -> Result<(), Error> {
-    if ckpt.meta.task.name == task {
+    if ckpt.meta.task.name != task {
+        return Err(Error::Run(format!(
+            "the checkpoint was trained on task `{}`, not `{task}`",
+            ckpt.meta.task.name
+        )));
+    }
+    check_camera(ckpt.meta.task.camera.as_deref(), task)
+}
+
+/// Refuses a model whose training images came from a camera (`recorded`, in
+/// [`dpl_tasks::camera_description`]'s words) other than the one this build renders
+/// `task` from. A checkpoint that records none (written before cameras were recorded, or
+/// trained on another tool's dataset) is taken as it is.
+pub fn check_camera(recorded: Option<&str>, task: &str) -> Result<(), Error> {
+    let (Some(recorded), Ok(t)) = (recorded, dpl_tasks::task(task)) else {
+        return Ok(());
+    };
+    let now = dpl_tasks::camera_description(t.as_ref());
+    if recorded == now {
         return Ok(());
     }
     Err(Error::Run(format!(
-        "the checkpoint was trained on task `{}`, not `{task}`",
-        ckpt.meta.task.name
+        "the checkpoint's training images came from the camera `{recorded}`, but this build \
+         renders `{task}` from `{now}`: train again on demonstrations from this build"
     )))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Regression: picking's camera changed (dc11c20); a model trained on the old images
+    /// is refused rather than driven from the new camera.
+    #[test]
+    fn a_model_is_refused_from_another_camera_than_its_training_images() {
+        let picking = dpl_tasks::task("picking").unwrap();
+        let now = dpl_tasks::camera_description(picking.as_ref());
+        check_camera(Some(&now), "picking").unwrap();
+        check_camera(None, "picking").unwrap();
+        let old = "eye (1.3, 0, 0.85), target (0.42, 0, 0.15), up (0, 0, 1), fov 48°";
+        let refused = check_camera(Some(old), "picking").unwrap_err().to_string();
+        assert!(refused.contains(old) && refused.contains(&now), "{refused}");
+        // The drawer's camera did not change: the same words are accepted.
+        let drawer = dpl_tasks::task("drawer").unwrap();
+        check_camera(
+            Some(&dpl_tasks::camera_description(drawer.as_ref())),
+            "drawer",
+        )
+        .unwrap();
+    }
 
     #[test]
     fn snapshot_names_round_trip_and_others_are_not_snapshots() {

@@ -150,6 +150,10 @@ pub struct Manifest {
     pub generator: String,
     /// Split names present.
     pub splits: Vec<String>,
+    /// The camera the images were rendered from ([`crate::camera_description`]); absent in
+    /// datasets written before it was recorded and in other tools' datasets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<String>,
 }
 
 fn bounds(rows: impl Iterator<Item = [f32; 8]>) -> Bounds {

@@ -38,6 +38,6 @@ pub use placement::{Placement, PlacementError, PlacementSet, Split};
 pub use script::{Script, Segment, Trajectory, min_jerk};
 pub use stress::{EpisodeSpec, PropVariation, StressRanges};
 pub use task::{
-    ENGAGE_DISTANCE, Props, SCENES_VERSION, TABLE_MATERIAL, TASKS, Task, TaskScene, embedded_model,
-    holds, static_task, task, tasks, yawed,
+    ENGAGE_DISTANCE, Props, SCENES_VERSION, TABLE_MATERIAL, TASKS, Task, TaskScene,
+    camera_description, embedded_model, holds, static_task, task, tasks, yawed,
 };

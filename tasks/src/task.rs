@@ -200,14 +200,7 @@ pub fn facing_yaw(frame: &Isometry3<f64>) -> f64 {
 
 /// A camera from the robot's right side looking at the workspace (drawer, door).
 pub fn side_camera(size: u32) -> Camera {
-    Camera::new(
-        [0.6, -1.05, 0.75],
-        [0.48, 0.0, 0.14],
-        [0.0, 0.0, 1.0],
-        45.0,
-        size,
-        size,
-    )
+    Camera::square_z_up([0.6, -1.05, 0.75], [0.48, 0.0, 0.14], 45.0, size)
 }
 
 /// A pose from position and yaw about world z.
@@ -237,14 +230,7 @@ pub trait Task: std::fmt::Debug + Send + Sync {
     /// the square's centre, suits large props; every task here has its own, which frames
     /// its props (`tasks/tests/camera.rs`).
     fn camera(&self, size: u32) -> Camera {
-        Camera::new(
-            [1.3, 0.0, 0.85],
-            [0.42, 0.0, 0.15],
-            [0.0, 0.0, 1.0],
-            48.0,
-            size,
-            size,
-        )
+        Camera::square_z_up([1.3, 0.0, 0.85], [0.42, 0.0, 0.15], 48.0, size)
     }
     /// The placements of the task.
     fn placements(&self) -> Result<PlacementSet, TaskError> {
@@ -329,6 +315,27 @@ pub static TASKS: [&'static dyn Task; 4] = [
 /// that one begun with other scenes is refused rather than mixed. 1: until picking had its
 /// own camera (it used the trait's default front camera, 1.2 m from the cube); 2: since.
 pub const SCENES_VERSION: u32 = 2;
+
+/// The task camera in words, independent of the image size: its eye, target and up vector
+/// (m, base frame) and vertical field of view. Datasets record it and checkpoints carry it,
+/// so a model is never driven from a camera other than the one its images came from.
+///
+/// ```
+/// let picking = dpl_tasks::task("picking").unwrap();
+/// let text = dpl_tasks::camera_description(picking.as_ref());
+/// assert_eq!(text, "eye (0.85, 0, 0.62), target (0.45, 0, 0.08), up (0, 0, 1), fov 40°");
+/// ```
+pub fn camera_description(task: &dyn Task) -> String {
+    let c = task.camera(64);
+    let v = |p: [f64; 3]| format!("({}, {}, {})", p[0], p[1], p[2]);
+    format!(
+        "eye {}, target {}, up {}, fov {}°",
+        v(c.eye),
+        v(c.target),
+        v(c.up),
+        c.fov_y_deg
+    )
+}
 
 /// Every task: the paper's three in its order, then insertion.
 pub fn tasks() -> Vec<Box<dyn Task>> {

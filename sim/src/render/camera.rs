@@ -62,6 +62,17 @@ impl Camera {
         }
     }
 
+    /// A `size` × `size` camera with world z up in the image, the scenes' usual framing.
+    ///
+    /// ```
+    /// use dpl_sim::render::Camera;
+    /// let cam = Camera::square_z_up([1.0, 0.0, 1.0], [0.0; 3], 45.0, 64);
+    /// assert_eq!(cam, Camera::new([1.0, 0.0, 1.0], [0.0; 3], [0.0, 0.0, 1.0], 45.0, 64, 64));
+    /// ```
+    pub fn square_z_up(eye: [f64; 3], target: [f64; 3], fov_y_deg: f64, size: u32) -> Self {
+        Self::new(eye, target, [0.0, 0.0, 1.0], fov_y_deg, size, size)
+    }
+
     /// The same camera with another image size.
     pub fn with_size(mut self, width: u32, height: u32) -> Self {
         self.width = width;

@@ -80,14 +80,7 @@ impl Task for Insertion {
 
     /// Close and low from the front right, so the peg's end and the hole are both seen.
     fn camera(&self, size: u32) -> dpl_sim::render::Camera {
-        dpl_sim::render::Camera::new(
-            [0.95, -0.42, 0.42],
-            [0.5, 0.0, 0.1],
-            [0.0, 0.0, 1.0],
-            42.0,
-            size,
-            size,
-        )
+        dpl_sim::render::Camera::square_z_up([0.95, -0.42, 0.42], [0.5, 0.0, 0.1], 42.0, size)
     }
 
     fn prop_state_names(&self) -> &'static [&'static str] {

@@ -55,14 +55,7 @@ impl Task for Picking {
     /// above the image. Chosen by geometry and adopted by a development-placement study
     /// (docs/evaluation.md, "A picking camera that frames the workspace").
     fn camera(&self, size: u32) -> Camera {
-        Camera::new(
-            [0.85, 0.0, 0.62],
-            [0.45, 0.0, 0.08],
-            [0.0, 0.0, 1.0],
-            40.0,
-            size,
-            size,
-        )
+        Camera::square_z_up([0.85, 0.0, 0.62], [0.45, 0.0, 0.08], 40.0, size)
     }
 
     fn prop_state_names(&self) -> &'static [&'static str] {
