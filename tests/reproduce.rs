@@ -129,6 +129,28 @@ fn check_report(a: &Path) -> String {
     assert!(
         results["machine"]["cpu"].is_string() && results["machine"]["threads"].as_u64() > Some(0)
     );
+    // The renderer is recorded beside the CPU (its frames differ between Mesa's two), in
+    // the report, in every job's record (tallied in `machines`) and in the dataset.
+    let renderer = results["machine"]["renderer"].as_str().unwrap();
+    assert!(
+        renderer.contains("(vulkan, ") || renderer.contains("(gl, "),
+        "{renderer}"
+    );
+    assert!(
+        report.contains(&format!("frames rendered on {renderer}")),
+        "{report}"
+    );
+    let machines = results["machines"].as_array().unwrap();
+    let jobs: u64 = machines.iter().map(|m| m["jobs"].as_u64().unwrap()).sum();
+    assert!(
+        jobs > 0 && machines[0]["machine"]["renderer"] == renderer,
+        "{machines:?}"
+    );
+    let manifest = std::fs::read_to_string(a.join("data/drawer/manifest.json")).unwrap();
+    assert!(
+        manifest.contains(&format!("\"renderer\": \"{renderer}\"")),
+        "{manifest}"
+    );
     // Table II gives each success rate with the 95 % Wilson interval of its trials,
     // read from the counts the evaluation recorded.
     for cell in results["cells"].as_array().unwrap() {

@@ -424,3 +424,96 @@ fn frames_write_png_and_gif() {
     assert!(err.to_string().contains("missing/dir/a.png"), "{err}");
     assert!(save_gif(&[], 100, dir.path().join("empty.gif")).is_err());
 }
+
+/// The adapter a result records (probed without a device) is the one a renderer opens.
+#[test]
+fn the_probed_adapter_is_the_renderers() {
+    let probed = dpl_sim::render::adapter_summary().unwrap();
+    assert_eq!(&probed, renderer().adapter());
+    let shown = probed.to_string();
+    assert!(
+        shown.starts_with(&probed.name) && shown.contains(&probed.backend),
+        "{shown}"
+    );
+}
+
+/// Regression (a signal 11 inside Mesa's `swrast_dri.so`, GL llvmpipe, while two
+/// selections rendered on two threads): on GL, renderers on three threads at once — built,
+/// rendering a moving cube, dropped and built again — give byte for byte the frames one
+/// renderer gives alone. Runs [`frames_on_threads_match_one_renderers`] in a child process
+/// of this test binary with `WGPU_BACKEND=gl` (the variable is read when a renderer
+/// picks its adapter, so it is set for a whole process).
+#[test]
+fn gl_renderers_on_threads_at_once_render_the_frames_one_gives_alone() {
+    let exe = std::env::current_exe().unwrap();
+    let out = std::process::Command::new(exe)
+        .args([
+            "--exact",
+            "frames_on_threads_match_one_renderers",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env("WGPU_BACKEND", "gl")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("1 passed"), "{stdout}");
+    assert!(stdout.contains("on gl"), "not rendered on GL: {stdout}");
+}
+
+/// A cube at step `k` of a slide along y, on the table.
+fn sliding_cube(k: usize) -> World {
+    let mut world = cube_world([0.4, -0.15 + 0.01 * k as f64, 0.1], 0.05);
+    TableBuilder::new().build(&mut world);
+    world
+}
+
+/// Three threads, each twice building a renderer, rendering 30 steps of a sliding cube
+/// and dropping it, match one renderer alone frame for frame (the backend is the
+/// process's: run by the GL test above).
+#[test]
+#[ignore = "run by gl_renderers_on_threads_at_once_render_the_frames_one_gives_alone in a process of its own"]
+fn frames_on_threads_match_one_renderers() {
+    const STEPS: usize = 30;
+    let (_, cam) = cube_on_table();
+    let mut alone = renderer();
+    println!("on {}", alone.adapter().backend);
+    let expected: Vec<Vec<u8>> = (0..STEPS)
+        .map(|k| {
+            alone
+                .render(&sliding_cube(k), &cam)
+                .unwrap()
+                .as_raw()
+                .to_vec()
+        })
+        .collect();
+    drop(alone);
+    let start = std::sync::Barrier::new(3);
+    std::thread::scope(|s| {
+        let threads: Vec<_> = (0..3)
+            .map(|t| {
+                let (start, expected, cam) = (&start, &expected, &cam);
+                s.spawn(move || {
+                    let worlds: Vec<World> = (0..STEPS).map(sliding_cube).collect();
+                    start.wait();
+                    for round in 0..2 {
+                        let mut r = renderer();
+                        for (k, world) in worlds.iter().enumerate() {
+                            let frame = r.render(world, cam).unwrap();
+                            assert!(
+                                frame.as_raw() == expected[k].as_slice(),
+                                "thread {t}, round {round}, step {k} differs"
+                            );
+                        }
+                    }
+                })
+            })
+            .collect();
+        for t in threads {
+            t.join().unwrap();
+        }
+    });
+}

@@ -53,6 +53,7 @@ impl DemoSet {
                 .map(String::from)
                 .collect(),
             camera: Some(dpl_tasks::camera_description(task)),
+            renderer: Some(renderer.adapter().to_string()),
         };
         let prop_names = task
             .prop_state_names()

@@ -154,6 +154,11 @@ pub struct Manifest {
     /// datasets written before it was recorded and in other tools' datasets.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<String>,
+    /// The adapter the images were rendered on (`name (backend, device type)`): Vulkan
+    /// lavapipe and GL llvmpipe frames agree within the golden tolerance, not byte for
+    /// byte. Absent in datasets written before it was recorded and in other tools' datasets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub renderer: Option<String>,
 }
 
 fn bounds(rows: impl Iterator<Item = [f32; 8]>) -> Bounds {

@@ -247,7 +247,19 @@ fn objects_buffer(
 }
 
 /// An off-screen renderer.
+///
+/// On the GL backend every renderer of a process takes turns (`GL_TURN`): its builds,
+/// frames and drop run one at a time, whichever thread holds it. Other backends render on
+/// many threads at once.
 pub struct Renderer {
+    /// `None` only while it drops.
+    core: Option<Core>,
+    /// Whether it renders through GL (and so takes `GL_TURN`).
+    gl: bool,
+}
+
+/// What a [`Renderer`] holds: its device and everything made on it.
+struct Core {
     config: RendererConfig,
     adapter: AdapterSummary,
     device: wgpu::Device,
@@ -261,9 +273,20 @@ pub struct Renderer {
     targets: Option<Targets>,
     /// Tiles one submission renders ([`MAX_TILES`] or the device's layer limit).
     max_tiles: usize,
+    /// Whether the adapter is a GL one.
+    gl: bool,
 }
 
 impl std::fmt::Debug for Renderer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.core {
+            Some(core) => core.fmt(f),
+            None => f.write_str("Renderer (dropping)"),
+        }
+    }
+}
+
+impl std::fmt::Debug for Core {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Renderer")
             .field("adapter", &self.adapter)
@@ -297,6 +320,33 @@ fn draw_batches(pass: &mut wgpu::RenderPass<'_>, geometry: &Geometry, objects: &
     }
 }
 
+/// Held by a GL renderer while it builds, renders a frame or drops.
+///
+/// Mesa's llvmpipe (GL through EGL) has crashed with signal 11 inside `swrast_dri.so` while
+/// two selections rendered on two threads, each with its own renderer and GL context
+/// (docs/simulation.md). Nothing in wgpu's GL backend orders calls of different devices, so
+/// the renderers of a process take turns on GL. Turns change no frame.
+static GL_TURN: Mutex<()> = Mutex::new(());
+
+fn gl_turn() -> std::sync::MutexGuard<'static, ()> {
+    GL_TURN.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// The adapter a renderer built now would run on (the choice [`Renderer::new`] makes, with
+/// `WGPU_BACKEND` read the same way), without opening a device: what a result records
+/// beside the CPU it was measured on.
+pub fn adapter_summary() -> Result<AdapterSummary, RenderError> {
+    let _turn = gl_turn();
+    setup::pick_adapter().map(|a| setup::summary(&a.get_info()))
+}
+
+impl std::fmt::Display for AdapterSummary {
+    /// `name (backend, device type)`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({}, {})", self.name, self.backend, self.device_type)
+    }
+}
+
 impl Renderer {
     /// Picks an adapter (a real GPU first, then software; `WGPU_BACKEND` restricts the
     /// backends) and builds the pipelines. Renderers are built one at a time in a process,
@@ -306,59 +356,33 @@ impl Renderer {
     /// frame a renderer gives.
     pub fn new(config: RendererConfig) -> Result<Self, RenderError> {
         let mut drawn = FIRST_FRAME.lock().unwrap_or_else(PoisonError::into_inner);
+        // Building opens a device (GL: a context), so it waits for GL renderers' turns.
+        let _turn = gl_turn();
         if !*drawn {
-            Self::build(config)?.draw_one_frame()?;
+            Core::build(config)?.draw_one_frame()?;
             *drawn = true;
         }
-        Self::build(config)
-    }
-
-    /// One small frame of a cube: the driver's first shader compilations of the process.
-    fn draw_one_frame(mut self) -> Result<(), RenderError> {
-        let Ok(mut world) = crate::WorldBuilder::new().build() else {
-            return Ok(());
-        };
-        crate::scene::BoxBuilder::cube(0.1, 0.1)
-            .position([0.0, 0.0, 0.05])
-            .build(&mut world);
-        let camera = Camera::new([0.6, 0.2, 0.5], [0.0; 3], [0.0, 0.0, 1.0], 45.0, 8, 8);
-        self.render(&world, &camera).map(|_| ())
-    }
-
-    /// [`Self::new`] without the lock.
-    fn build(config: RendererConfig) -> Result<Self, RenderError> {
-        let adapter = setup::pick_adapter()?;
-        let (summary, device, queue) = setup::open_device(&adapter)?;
-        let msaa = if config.msaa >= 4 { 4 } else { 1 };
-        let config = RendererConfig { msaa, ..config };
-        let layouts = setup::Layouts::new(&device);
-        let (scene_pipeline, shadow_pipeline) = setup::pipelines(&device, &layouts, msaa);
-        let globals = GlobalBindings::new(&device, &layouts, config.shadow_map_size, 1);
-        let max_tiles = MAX_TILES.min(device.limits().max_texture_array_layers as usize);
+        let core = Core::build(config)?;
         Ok(Self {
-            config,
-            adapter: summary,
-            device,
-            queue,
-            layouts,
-            scene_pipeline,
-            shadow_pipeline,
-            globals,
-            meshes: HashMap::new(),
-            tiles: Vec::new(),
-            targets: None,
-            max_tiles,
+            gl: core.gl,
+            core: Some(core),
         })
+    }
+
+    fn core(&self) -> &Core {
+        self.core
+            .as_ref()
+            .expect("a renderer has its core until it drops")
     }
 
     /// The adapter in use.
     pub fn adapter(&self) -> &AdapterSummary {
-        &self.adapter
+        &self.core().adapter
     }
 
     /// The settings in use.
     pub fn config(&self) -> &RendererConfig {
-        &self.config
+        &self.core().config
     }
 
     /// Renders the world as seen by `camera`.
@@ -383,6 +407,73 @@ impl Renderer {
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
     pub fn render_tiles(&mut self, views: &[(&World, &Camera)]) -> Result<Vec<Frame>, RenderError> {
+        let _turn = self.gl.then(gl_turn);
+        self.core
+            .as_mut()
+            .expect("a renderer has its core until it drops")
+            .render_tiles(views)
+    }
+}
+
+impl Drop for Renderer {
+    /// Frees the device (GL: in a turn).
+    fn drop(&mut self) {
+        let _turn = self.gl.then(gl_turn);
+        drop(self.core.take());
+    }
+}
+
+impl Core {
+    /// One small frame of a cube: the driver's first shader compilations of the process.
+    fn draw_one_frame(mut self) -> Result<(), RenderError> {
+        let Ok(mut world) = crate::WorldBuilder::new().build() else {
+            return Ok(());
+        };
+        crate::scene::BoxBuilder::cube(0.1, 0.1)
+            .position([0.0, 0.0, 0.05])
+            .build(&mut world);
+        let camera = Camera::new([0.6, 0.2, 0.5], [0.0; 3], [0.0, 0.0, 1.0], 45.0, 8, 8);
+        self.render(&world, &camera).map(|_| ())
+    }
+
+    /// A renderer's core on the adapter [`setup::pick_adapter`] picks (its caller holds
+    /// `FIRST_FRAME` and `GL_TURN`).
+    fn build(config: RendererConfig) -> Result<Self, RenderError> {
+        let adapter = setup::pick_adapter()?;
+        let gl = adapter.get_info().backend == wgpu::Backend::Gl;
+        let (summary, device, queue) = setup::open_device(&adapter)?;
+        let msaa = if config.msaa >= 4 { 4 } else { 1 };
+        let config = RendererConfig { msaa, ..config };
+        let layouts = setup::Layouts::new(&device);
+        let (scene_pipeline, shadow_pipeline) = setup::pipelines(&device, &layouts, msaa);
+        let globals = GlobalBindings::new(&device, &layouts, config.shadow_map_size, 1);
+        let max_tiles = MAX_TILES.min(device.limits().max_texture_array_layers as usize);
+        Ok(Self {
+            config,
+            adapter: summary,
+            device,
+            queue,
+            layouts,
+            scene_pipeline,
+            shadow_pipeline,
+            globals,
+            meshes: HashMap::new(),
+            tiles: Vec::new(),
+            targets: None,
+            max_tiles,
+            gl,
+        })
+    }
+
+    /// [`Renderer::render`] (no turn taken).
+    fn render(&mut self, world: &World, camera: &Camera) -> Result<Frame, RenderError> {
+        self.render_tiles(&[(world, camera)])?
+            .pop()
+            .ok_or_else(|| RenderError::Readback("no frame came back".into()))
+    }
+
+    /// [`Renderer::render_tiles`] (no turn taken).
+    fn render_tiles(&mut self, views: &[(&World, &Camera)]) -> Result<Vec<Frame>, RenderError> {
         let Some((_, first)) = views.first() else {
             return Ok(Vec::new());
         };

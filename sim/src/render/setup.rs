@@ -46,16 +46,20 @@ pub(super) fn pick_adapter() -> Result<wgpu::Adapter, RenderError> {
     })
 }
 
+/// What a result reports about an adapter.
+pub(super) fn summary(info: &wgpu::AdapterInfo) -> AdapterSummary {
+    AdapterSummary {
+        name: info.name.clone(),
+        backend: info.backend.to_str().to_string(),
+        device_type: format!("{:?}", info.device_type),
+    }
+}
+
 /// The device and queue of `adapter`, and what to report about it.
 pub(super) fn open_device(
     adapter: &wgpu::Adapter,
 ) -> Result<(AdapterSummary, wgpu::Device, wgpu::Queue), RenderError> {
-    let info = adapter.get_info();
-    let summary = AdapterSummary {
-        name: info.name.clone(),
-        backend: info.backend.to_str().to_string(),
-        device_type: format!("{:?}", info.device_type),
-    };
+    let summary = summary(&adapter.get_info());
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("dpl-sim renderer"),
         required_features: wgpu::Features::empty(),

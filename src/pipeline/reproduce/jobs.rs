@@ -14,7 +14,7 @@ use crate::closed_loop::eval::{
     EvalOptions, EvalReport, References, evaluate, references, trials_csv,
 };
 use crate::closed_loop::select::select;
-use crate::machine::{Machine, hostname};
+use crate::machine::{Machine, hostname, tally};
 use crate::pipeline::datasets::generate_dataset;
 use crate::pipeline::predict::predict;
 use crate::pipeline::training::{self, TrainOptions};
@@ -125,6 +125,10 @@ pub struct JobRecord {
     /// sitting. Absent in records written before it existed, which read 0.
     #[serde(default)]
     pub earlier_seconds: f64,
+    /// The machine it ran on (CPU, SIMD, threads, device, renderer); absent in records
+    /// written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub machine: Option<Machine>,
 }
 
 impl JobRecord {
@@ -212,6 +216,7 @@ impl<'a> Pipeline<'a> {
                 .map_or(0.0, |d| d.as_secs_f64()),
             seconds: clock.elapsed().as_secs_f64(),
             earlier_seconds,
+            machine: Some(Machine::current()),
         };
         let path = record_path(&self.out, job);
         create_dir(path.parent().unwrap_or(&self.out))?;
@@ -569,8 +574,12 @@ impl<'a> Pipeline<'a> {
         let timing = super::timing::summarise(self.plan, &records);
         let wall = wall.map_or_else(|| timing.sentence(), ToString::to_string);
         let machine = Machine::current();
+        let machines = tally(
+            records.iter().filter_map(|(_, r)| r.machine.as_ref()),
+            machine.clone(),
+        );
         let report = render_report(&ReportInput {
-            machine: &machine,
+            machines: &machines,
             profile: self.plan.profile,
             models: &self.plan.models,
             seeds: self.plan.seeds,
@@ -588,6 +597,10 @@ impl<'a> Pipeline<'a> {
             "settings": self.plan.settings,
             "conditions": self.plan.conditions,
             "machine": machine,
+            "machines": machines
+                .iter()
+                .map(|(m, jobs)| serde_json::json!({"machine": m, "jobs": jobs}))
+                .collect::<Vec<_>>(),
             "jobs": timing,
             "cells": cells,
         });

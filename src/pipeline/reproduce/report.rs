@@ -224,8 +224,9 @@ pub(super) struct ReportInput<'a> {
     pub sweep: &'a [Cell],
     /// The wall-time sentence.
     pub wall: &'a str,
-    /// What the results were measured on.
-    pub machine: &'a Machine,
+    /// What the results were measured on: each machine of the jobs' records with its
+    /// number of jobs ([`crate::machine::tally`]).
+    pub machines: &'a [(Machine, usize)],
     /// Where the jobs' time went.
     pub jobs: &'a Timing,
 }
@@ -435,9 +436,27 @@ fn preamble(r: &mut String, input: &ReportInput<'_>) {
     }
     let _ = writeln!(
         r,
-        "Measured on: {}. Results are bit-identical for the same seeds on the same CPU family only (AVX2 and AVX-512 matrix kernels round differently).\n",
-        input.machine.describe()
+        "{}. Results are bit-identical for the same seeds on the same CPU family and renderer only (AVX2 and AVX-512 matrix kernels round differently; Vulkan lavapipe and GL llvmpipe frames differ within the golden tolerance, and every training sees them).\n",
+        measured_on(input.machines)
     );
+}
+
+/// `Measured on: …` for one machine, or each machine with its jobs for several.
+fn measured_on(machines: &[(Machine, usize)]) -> String {
+    match machines {
+        [(m, _)] => format!("Measured on: {}", m.describe()),
+        _ => {
+            let each: Vec<String> = machines
+                .iter()
+                .map(|(m, jobs)| format!("{} ({jobs} jobs)", m.describe()))
+                .collect();
+            format!(
+                "Measured on {} machines (the jobs' records): {}",
+                machines.len(),
+                each.join("; ")
+            )
+        }
+    }
 }
 
 /// A sweep axis: its title, unit and value in a cell.
@@ -771,9 +790,30 @@ mod tests {
             cells,
             sweep: cells,
             wall: "",
-            machine: &Machine::current(),
+            machines: &[(Machine::current(), 0)],
             jobs: &crate::pipeline::reproduce::timing::summarise(&plan, &[]),
         })
+    }
+
+    #[test]
+    fn several_machines_are_each_named_with_their_jobs() {
+        let on = |renderer: &str| Machine {
+            renderer: renderer.into(),
+            ..Machine::current()
+        };
+        let (vk, gl) = (on("lavapipe (vulkan, Cpu)"), on("llvmpipe (gl, Cpu)"));
+        let one = measured_on(&[(vk.clone(), 12)]);
+        assert_eq!(one, format!("Measured on: {}", vk.describe()));
+        let two = measured_on(&[(vk.clone(), 12), (gl.clone(), 3)]);
+        assert!(
+            two.starts_with("Measured on 2 machines (the jobs' records): ")
+                && two.contains(&format!(
+                    "{} (12 jobs); {} (3 jobs)",
+                    vk.describe(),
+                    gl.describe()
+                )),
+            "{two}"
+        );
     }
 
     #[test]

@@ -141,6 +141,7 @@ mod tests {
             started,
             seconds,
             earlier_seconds: 0.0,
+            machine: None,
         };
         (id.into(), r)
     }

@@ -29,6 +29,7 @@ pub fn write_demos(dir: &Path, task_name: &str, seed: u64, num: usize, size: u32
         generator: dataset::GENERATOR.into(),
         splits,
         camera: Some(dpl_tasks::camera_description(t.as_ref())),
+        renderer: Some(renderer.adapter().to_string()),
     };
     let names: Vec<String> = t.prop_state_names().iter().map(|s| s.to_string()).collect();
     write_dataset(dir, &manifest, &demos, &names, false).expect("the dataset written");
