@@ -254,8 +254,6 @@ fn objects_buffer(
 pub struct Renderer {
     /// `None` only while it drops.
     core: Option<Core>,
-    /// Whether it renders through GL (and so takes `GL_TURN`).
-    gl: bool,
 }
 
 /// What a [`Renderer`] holds: its device and everything made on it.
@@ -362,10 +360,8 @@ impl Renderer {
             Core::build(config)?.draw_one_frame()?;
             *drawn = true;
         }
-        let core = Core::build(config)?;
         Ok(Self {
-            gl: core.gl,
-            core: Some(core),
+            core: Some(Core::build(config)?),
         })
     }
 
@@ -373,6 +369,11 @@ impl Renderer {
         self.core
             .as_ref()
             .expect("a renderer has its core until it drops")
+    }
+
+    /// `GL_TURN` where the renderer is a GL one, nothing otherwise.
+    fn turn(&self) -> Option<std::sync::MutexGuard<'static, ()>> {
+        self.core.as_ref().is_some_and(|c| c.gl).then(gl_turn)
     }
 
     /// The adapter in use.
@@ -407,10 +408,9 @@ impl Renderer {
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
     pub fn render_tiles(&mut self, views: &[(&World, &Camera)]) -> Result<Vec<Frame>, RenderError> {
-        let _turn = self.gl.then(gl_turn);
-        self.core
-            .as_mut()
-            .expect("a renderer has its core until it drops")
+        let _turn = self.turn();
+        let core = self.core.as_mut();
+        core.expect("a renderer has its core until it drops")
             .render_tiles(views)
     }
 }
@@ -418,7 +418,7 @@ impl Renderer {
 impl Drop for Renderer {
     /// Frees the device (GL: in a turn).
     fn drop(&mut self) {
-        let _turn = self.gl.then(gl_turn);
+        let _turn = self.turn();
         drop(self.core.take());
     }
 }
