@@ -14,7 +14,8 @@
 //! (conv2, deconv2) run Winograd's F(2×2, 3×3) (`winograd`: 16 multiply-adds per 2×2
 //! outputs instead of 36), the others the direct kernels of `direct` (shifted rows of the
 //! frame itself, no im2col matrix); both fuse the forward's bias and LeakyReLU into their
-//! last pass. Elsewhere each is im2col and one matrix product (`gemm`, the crate
+//! last pass. Where the CPU also has AVX-512 F their inner loops run sixteen lanes wide
+//! (`wide`) and give the eight-lane loops' bits (`DPL_AVX512=0` keeps them at eight). Elsewhere each is im2col and one matrix product (`gemm`, the crate
 //! burn-flex uses, single-threaded inside each frame task) per row tile small enough to
 //! stay in L2; where the padded input has more channels than the output (conv dX with
 //! co > ci, transposed forward with ci > co) the adjoint form `col2im(Wᵀ · ·)` is used
@@ -31,6 +32,8 @@ use rayon::prelude::*;
 
 #[cfg(target_arch = "x86_64")]
 mod direct;
+#[cfg(target_arch = "x86_64")]
+mod wide;
 #[cfg(target_arch = "x86_64")]
 mod winograd;
 
@@ -444,21 +447,38 @@ enum Path {
     /// only saves im2col work.
     /// (Only the tests take it alone, to compare Winograd's layers with it.)
     #[cfg_attr(any(not(target_arch = "x86_64"), not(test)), allow(dead_code))]
-    Direct,
+    Direct(Lanes),
     /// Winograd F(2×2, 3×3) ([`winograd`]) where both channel counts are multiples of
     /// eight and at least 16, the direct kernels otherwise (AVX2 + FMA).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Winograd,
+    Winograd(Lanes),
     /// im2col + `gemm`.
     Im2col,
 }
 
+/// How many lanes the x86 kernels' independent sums run in: eight (AVX2), or sixteen
+/// (AVX-512 F, `wide`) in the loops whose lanes are separate outputs. Both give the same
+/// bits: each output's fused multiply-adds are the same and in the same order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+enum Lanes {
+    /// AVX2's eight.
+    Eight,
+    /// AVX-512's sixteen.
+    Sixteen,
+}
+
 impl Path {
-    /// Winograd and the direct kernels where the CPU runs them, im2col elsewhere.
+    /// Winograd and the direct kernels where the CPU runs them (sixteen lanes wide where
+    /// it has AVX-512 F, unless `DPL_AVX512=0`), im2col elsewhere.
     fn best() -> Self {
         #[cfg(target_arch = "x86_64")]
         if direct::available() {
-            return Path::Winograd;
+            return Path::Winograd(if wide::chosen() {
+                Lanes::Sixteen
+            } else {
+                Lanes::Eight
+            });
         }
         Path::Im2col
     }
@@ -477,7 +497,7 @@ enum Epilogue<'a> {
 /// once per layer call, where `path` takes that form for these channel counts.
 fn winograd_filters(w: &[f32], (channels, co): (usize, usize), path: Path) -> Option<Vec<f32>> {
     #[cfg(target_arch = "x86_64")]
-    if path == Path::Winograd && !w.is_empty() && winograd::applies(channels, co) {
+    if matches!(path, Path::Winograd(_)) && !w.is_empty() && winograd::applies(channels, co) {
         return Some(winograd::filters(w, channels, co));
     }
     let _ = (w, channels, co, path);
@@ -514,9 +534,9 @@ fn correlate(
     #[cfg(not(target_arch = "x86_64"))]
     let _ = transformed;
     #[cfg(target_arch = "x86_64")]
-    if path != Path::Im2col {
+    if let Path::Winograd(lanes) | Path::Direct(lanes) = path {
         let (input, co) = ((x, channels, h, w), weights.rows);
-        if path == Path::Winograd && winograd::applies(channels, co) {
+        if path == Path::Winograd(lanes) && winograd::applies(channels, co) {
             let own;
             let u = match transformed {
                 Some(u) => u,
@@ -525,9 +545,9 @@ fn correlate(
                     &own
                 }
             };
-            winograd::correlate(input, (u, co), out, cols, epilogue);
+            winograd::correlate(input, (u, co), out, cols, (epilogue, lanes));
         } else {
-            direct::correlate(input, (weights.data, co), out, cols, epilogue);
+            direct::correlate(input, (weights.data, co), out, cols, (epilogue, lanes));
         }
         return;
     }
@@ -572,12 +592,12 @@ fn correlate_weight_grad(
     path: Path,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if path != Path::Im2col {
+    if let Path::Winograd(lanes) | Path::Direct(lanes) = path {
         let co = g.len() / ((h - 2) * (w - 2));
-        if path == Path::Winograd && winograd::applies(channels, co) {
-            winograd::weight_grad((g, co), (x, channels, h, w), dw, cols);
+        if path == Path::Winograd(lanes) && winograd::applies(channels, co) {
+            winograd::weight_grad((g, co), (x, channels, h, w), dw, (cols, lanes));
         } else {
-            direct::weight_grad((g, co), (x, channels, h, w), dw, cols);
+            direct::weight_grad((g, co), (x, channels, h, w), dw, (cols, lanes));
         }
         return;
     }
@@ -886,13 +906,27 @@ mod tests {
             .collect()
     }
 
+    /// The lane counts this CPU runs: eight, and sixteen where it has AVX-512 F.
+    #[cfg(target_arch = "x86_64")]
+    fn all_lanes() -> Vec<Lanes> {
+        if super::wide::supported() {
+            vec![Lanes::Eight, Lanes::Sixteen]
+        } else {
+            vec![Lanes::Eight]
+        }
+    }
+
     /// Each layer on every path: Winograd's and the direct kernels where the CPU runs
-    /// them, and im2col + `gemm`, the other CPUs' path.
+    /// them (eight lanes, and sixteen where it has AVX-512 F), and im2col + `gemm`, the
+    /// other CPUs' path.
     fn with_paths(layers: impl IntoIterator<Item = Conv3x3>) -> Vec<(Conv3x3, Path)> {
-        let paths = match Path::best() {
-            Path::Winograd => vec![Path::Winograd, Path::Direct, Path::Im2col],
-            best => vec![best, Path::Im2col],
-        };
+        let mut paths = vec![Path::Im2col];
+        #[cfg(target_arch = "x86_64")]
+        if super::direct::available() {
+            for lanes in all_lanes() {
+                paths.extend([Path::Winograd(lanes), Path::Direct(lanes)]);
+            }
+        }
         layers
             .into_iter()
             .flat_map(|l| paths.iter().map(move |&p| (l, p)))
@@ -1077,8 +1111,9 @@ mod tests {
     /// 3×3 frame (no vector at all).
     /// Channel counts that make every block width of the kernels (1 to 6 rows), and a
     /// larger frame (38 · 40 positions).
-    const DIRECT_SHAPES: [(usize, usize, usize, usize); 8] = [
+    const DIRECT_SHAPES: [(usize, usize, usize, usize); 9] = [
         (8, 3, 12, 20),
+        (7, 3, 9, 12),
         (5, 4, 9, 21),
         (3, 2, 3, 3),
         (16, 7, 11, 10),
@@ -1095,14 +1130,17 @@ mod tests {
         if !super::direct::available() {
             return;
         }
-        for (co, c, h, w) in DIRECT_SHAPES {
+        let shapes = DIRECT_SHAPES
+            .iter()
+            .flat_map(|&s| all_lanes().into_iter().map(move |l| (s, l)));
+        for ((co, c, h, w), lanes) in shapes {
             let (oh, ow) = (h - 2, w - 2);
             let x = values(c * h * w, 23);
             let wt = values(co * 9 * c, 24);
             let start = values(co * oh * ow, 25);
             let mut direct = start.clone();
             let (input, weights) = ((&x[..], c, h, w), (&wt[..], co));
-            let accumulate = Epilogue::Accumulate;
+            let accumulate = (Epilogue::Accumulate, lanes);
             super::direct::correlate(input, weights, &mut direct, &mut Vec::new(), accumulate);
             let mut gemm = start.clone();
             let weights = Mat::rows(&wt, co, 9 * c);
@@ -1135,13 +1173,17 @@ mod tests {
         if !super::direct::available() {
             return;
         }
-        for (na, nb, h, w) in DIRECT_SHAPES {
+        let shapes = DIRECT_SHAPES
+            .iter()
+            .flat_map(|&s| all_lanes().into_iter().map(move |l| (s, l)));
+        for ((na, nb, h, w), lanes) in shapes {
             let (oh, ow) = (h - 2, w - 2);
             let g = values(na * oh * ow, 20);
             let x = values(nb * h * w, 21);
             let start = values(na * nb * 9, 22);
             let mut direct = start.clone();
-            super::direct::weight_grad((&g, na), (&x, nb, h, w), &mut direct, &mut Vec::new());
+            let scratch = (&mut Vec::new(), lanes);
+            super::direct::weight_grad((&g, na), (&x, nb, h, w), &mut direct, scratch);
             let mut gemm = start.clone();
             weight_grad_im2col(&x, nb, h, w, &g, &mut gemm, &mut Vec::new());
             for a in 0..na {
@@ -1166,39 +1208,93 @@ mod tests {
     }
 
     /// The kernels' channel blocks do not change a value: each output channel (each row
-    /// of the weight gradient) computed alone gives the same bits as in its block.
+    /// of the weight gradient) computed alone with eight lanes gives the same bits as in
+    /// its block, with eight lanes and with sixteen.
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_channel_blocks_do_not_change_the_bits() {
         if !super::direct::available() {
             return;
         }
-        for (n, c, h, w) in DIRECT_SHAPES {
+        let shapes = DIRECT_SHAPES
+            .iter()
+            .flat_map(|&s| all_lanes().into_iter().map(move |l| (s, l)));
+        for ((n, c, h, w), lanes) in shapes {
             let (oh, ow) = (h - 2, w - 2);
             let plane = oh * ow;
             let x = values(c * h * w, 26);
             let wt = values(n * 9 * c, 27);
             let mut together = vec![0.0; n * plane];
             let input = (&x[..], c, h, w);
-            let add = Epilogue::Accumulate;
+            let add = (Epilogue::Accumulate, lanes);
             super::direct::correlate(input, (&wt, n), &mut together, &mut Vec::new(), add);
             let g = values(n * plane, 28);
             let mut dw = vec![0.0; n * c * 9];
-            super::direct::weight_grad((&g, n), input, &mut dw, &mut Vec::new());
+            super::direct::weight_grad((&g, n), input, &mut dw, (&mut Vec::new(), lanes));
+            let (add, eight) = ((Epilogue::Accumulate, Lanes::Eight), Lanes::Eight);
             for o in 0..n {
                 let mut alone = vec![0.0; plane];
                 let row = &wt[o * 9 * c..(o + 1) * 9 * c];
                 super::direct::correlate(input, (row, 1), &mut alone, &mut Vec::new(), add);
-                assert_eq!(
-                    alone,
-                    together[o * plane..(o + 1) * plane],
-                    "{n} {c} {h}×{w}"
-                );
+                let at = format!("{n} {c} {h}×{w} {lanes:?}");
+                assert_eq!(alone, together[o * plane..(o + 1) * plane], "{at}");
                 let mut dw_row = vec![0.0; c * 9];
                 let g_row = &g[o * plane..(o + 1) * plane];
-                super::direct::weight_grad((g_row, 1), input, &mut dw_row, &mut Vec::new());
-                assert_eq!(dw_row, dw[o * c * 9..(o + 1) * c * 9], "{n} {c} {h}×{w}");
+                let scratch = (&mut Vec::new(), eight);
+                super::direct::weight_grad((g_row, 1), input, &mut dw_row, scratch);
+                assert_eq!(dw_row, dw[o * c * 9..(o + 1) * c * 9], "{at}");
             }
+        }
+    }
+
+    /// Whole layers of the model's channel counts (the image path of Table I at 20 px and
+    /// an odd width), forward and backward: sixteen lanes give the eight lanes' bits.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn sixteen_lanes_give_the_eight_lanes_bits() {
+        if !super::wide::supported() {
+            eprintln!("no AVX-512 F on this CPU: only the eight-lane kernels run here");
+            return;
+        }
+        let conv = |(ci, co): (usize, usize), side: usize| Conv3x3 {
+            kind: ConvKind::Conv,
+            channels_in: ci,
+            channels_out: co,
+            height: side,
+            width: side + 1,
+            slope: Some(0.3),
+        };
+        let deconv = |channels, side| Conv3x3 {
+            kind: ConvKind::Transposed,
+            ..conv(channels, side)
+        };
+        let layers = [
+            conv((3, 16), 20),
+            conv((16, 32), 18),
+            conv((32, 8), 16),
+            deconv((8, 32), 14),
+            deconv((32, 16), 16),
+            deconv((16, 3), 18),
+        ];
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (i, layer) in layers.iter().enumerate() {
+            let frames = 5;
+            let seed = 50 + 4 * i as u32;
+            let x = values(frames * layer.in_len(), seed);
+            let w = values(layer.weight_len(), seed + 1);
+            let b = values(layer.channels_out, seed + 2);
+            let dy = values(frames * layer.out_len(), seed + 3);
+            let run = |lanes| {
+                let path = Path::Winograd(lanes);
+                let y = layer.forward_on(frames, (&x, &w, &b), path);
+                let g = layer.backward_on(frames, (&x, &w, &y, &dy), true, path);
+                (y, g)
+            };
+            let ((y8, g8), (y16, g16)) = (run(Lanes::Eight), run(Lanes::Sixteen));
+            assert_eq!(bits(&y8), bits(&y16), "{layer:?} y");
+            assert_eq!(bits(&g8.input), bits(&g16.input), "{layer:?} dx");
+            assert_eq!(bits(&g8.weight), bits(&g16.weight), "{layer:?} dw");
+            assert_eq!(bits(&g8.bias), bits(&g16.bias), "{layer:?} db");
         }
     }
 
@@ -1311,7 +1407,10 @@ mod tests {
         if !super::direct::available() {
             return;
         }
-        for (co, c, h, w) in WINOGRAD_SHAPES {
+        let shapes = WINOGRAD_SHAPES
+            .iter()
+            .flat_map(|&s| all_lanes().into_iter().map(move |l| (s, l)));
+        for ((co, c, h, w), lanes) in shapes {
             let (oh, ow) = (h - 2, w - 2);
             let x = values(c * h * w, 31);
             let wt = values(co * 9 * c, 32);
@@ -1321,8 +1420,9 @@ mod tests {
             let (mut sums, mut activated) = (start.clone(), vec![f32::NAN; co * oh * ow]);
             let input = (&x[..], c, h, w);
             let scratch = &mut Vec::new();
-            super::winograd::correlate(input, (&u, co), &mut sums, scratch, Epilogue::Accumulate);
-            let leaky = Epilogue::BiasLeaky(&bias, Some(0.3));
+            let add = (Epilogue::Accumulate, lanes);
+            super::winograd::correlate(input, (&u, co), &mut sums, scratch, add);
+            let leaky = (Epilogue::BiasLeaky(&bias, Some(0.3)), lanes);
             super::winograd::correlate(input, (&u, co), &mut activated, scratch, leaky);
             for (o, b) in bias.iter().enumerate() {
                 for p in 0..oh * ow {
@@ -1345,7 +1445,7 @@ mod tests {
             let g = values(co * oh * ow, 35);
             let dw_start = values(co * c * 9, 36);
             let mut dw = dw_start.clone();
-            super::winograd::weight_grad((&g, co), input, &mut dw, scratch);
+            super::winograd::weight_grad((&g, co), input, &mut dw, (scratch, lanes));
             for (idx, got) in dw.iter().enumerate() {
                 let (a, b, k) = (idx / (9 * c), idx / 9 % c, idx % 9);
                 let e = dw_start[idx] as f64 + weight_grad_at(&g, &x, (h, w), (a, b, k));
@@ -1372,7 +1472,7 @@ mod tests {
         let run = |co: usize| {
             let mut out = vec![0.0; co * plane];
             let u = super::winograd::filters(&wt[..co * 9 * c], c, co);
-            let add = Epilogue::Accumulate;
+            let add = (Epilogue::Accumulate, Lanes::Eight);
             super::winograd::correlate(input, (&u, co), &mut out, &mut Vec::new(), add);
             out
         };
@@ -1383,7 +1483,8 @@ mod tests {
         let grad = |na: usize, nb: usize| {
             let mut dw = vec![0.0; na * nb * 9];
             let frame = (&xs[..nb * h * w], nb, h, w);
-            super::winograd::weight_grad((&g[..na * plane], na), frame, &mut dw, &mut Vec::new());
+            let scratch = (&mut Vec::new(), Lanes::Eight);
+            super::winograd::weight_grad((&g[..na * plane], na), frame, &mut dw, scratch);
             dw
         };
         let (narrow, wide) = (grad(16, 16), grad(32, 24));
@@ -1422,7 +1523,8 @@ mod tests {
                 let g = layer.backward_on(frames, (&x, &w, &y, &dy), true, path);
                 (y, g)
             };
-            let ((y, g), (ye, ge)) = (run(Path::Winograd), run(Path::Direct));
+            let eight = (Path::Winograd(Lanes::Eight), Path::Direct(Lanes::Eight));
+            let ((y, g), (ye, ge)) = (run(eight.0), run(eight.1));
             let close = |a: &[f32], e: &[f32], what: &str| {
                 let scale = e.iter().fold(0.0f32, |m, v| m.max(v.abs()));
                 for (a, e) in a.iter().zip(e) {

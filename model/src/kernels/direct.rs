@@ -14,12 +14,14 @@
 //! registers and the compiler spilled to the stack: conv2's forward took 1.3× as long),
 //! the weight gradient 4 rows × 3 taps. Every output sums its terms in one fixed order
 //! whatever the block, so the results do not depend on the blocking or the thread count;
-//! they differ from the `gemm` form's in the last bits (another order).
+//! they differ from the `gemm` form's in the last bits (another order). With AVX-512 F
+//! the loops take sixteen lanes (`super::wide`: sixteen positions, or two rows' eight for
+//! the weight gradient), the same bits.
 
 // The module is the intrinsics: each unsafe block says why it is sound.
 #![allow(unsafe_code)]
 
-use super::Epilogue;
+use super::{Epilogue, Lanes};
 use std::arch::x86_64::{
     __m256, _mm_add_ps, _mm_cvtss_f32, _mm_hadd_ps, _mm256_broadcast_ss, _mm256_castps256_ps128,
     _mm256_extractf128_ps, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_setzero_ps, _mm256_storeu_ps,
@@ -35,16 +37,18 @@ pub(super) fn available() -> bool {
 ///
 /// `g` is first laid out `w` wide (zeros in its last two columns), so that each tap is one
 /// sweep over `(h − 2) · w` consecutive positions of `x`'s plane: no row ends inside the
-/// loop. The padded columns meet `x`'s wrapped-around values times zero.
+/// loop. The padded columns meet `x`'s wrapped-around values times zero. With
+/// [`Lanes::Sixteen`] two rows of `g` share a vector ([`super::wide::weight_block`]), the
+/// same bits.
 ///
 /// # Panics
 /// If a buffer is shorter than those shapes, the frame is smaller than 3×3, or the CPU
-/// lacks AVX2 or FMA.
+/// lacks AVX2 or FMA (or AVX-512 F, for sixteen lanes).
 pub(super) fn weight_grad(
     (g, na): (&[f32], usize),
     (x, nb, h, w): (&[f32], usize, usize, usize),
     dw: &mut [f32],
-    wide: &mut Vec<f32>,
+    (wide, lanes): (&mut Vec<f32>, Lanes),
 ) {
     assert!(h >= 3 && w >= 3, "3×3 window over {h}×{w}");
     let (oh, ow) = (h - 2, w - 2);
@@ -55,6 +59,10 @@ pub(super) fn weight_grad(
         available(),
         "the AVX2 weight gradient on a CPU without AVX2 and FMA"
     );
+    assert!(
+        lanes == Lanes::Eight || super::wide::supported(),
+        "sixteen lanes on a CPU without AVX-512 F"
+    );
     let len = oh * w;
     let wide = grown(wide, na * len);
     for (dst, src) in wide.chunks_mut(w).zip(g[..na * oh * ow].chunks(ow)) {
@@ -62,17 +70,46 @@ pub(super) fn weight_grad(
         dst[ow..].fill(0.0);
     }
     let frame = Frame { x, nb, h, w };
-    for (a0, rows) in even_blocks(na, 4) {
+    let widest = if lanes == Lanes::Sixteen { 8 } else { 4 };
+    for (a0, rows) in even_blocks(na, widest) {
         let g = &wide[a0 * len..(a0 + rows) * len];
         let dw = &mut dw[a0 * nb * 9..(a0 + rows) * nb * 9];
-        // SAFETY: AVX2 and FMA are present (asserted above).
+        // SAFETY: AVX2 and FMA are present, and AVX-512 F for sixteen lanes (asserted
+        // above); the blocks' sizes are their rows'.
         unsafe {
-            match rows {
-                4 => block::<4>(g, &frame, dw),
-                3 => block::<3>(g, &frame, dw),
-                2 => block::<2>(g, &frame, dw),
+            match (lanes, rows) {
+                (Lanes::Sixteen, _) => sixteen_lane_block(g, &frame, dw, rows),
+                (_, 4) => block::<4>(g, &frame, dw),
+                (_, 3) => block::<3>(g, &frame, dw),
+                (_, 2) => block::<2>(g, &frame, dw),
                 _ => block::<1>(g, &frame, dw),
             }
+        }
+    }
+}
+
+/// `rows` (at most 8) rows of the wide `g` against every channel of `x`, into `dw`, with
+/// sixteen lanes: two rows per vector ([`super::wide::weight_block`]), an odd last row
+/// with eight lanes ([`block`]).
+///
+/// # Safety
+/// AVX-512 F must be present; `g` `[rows, (h − 2) · w]` and `dw` `[rows, nb, 9]` in size.
+#[target_feature(enable = "avx512f")]
+unsafe fn sixteen_lane_block(g: &[f32], f: &Frame<'_>, dw: &mut [f32], rows: usize) {
+    let (paired, len) = (rows / 2 * 2, (f.h - 2) * f.w);
+    let (g, g_last) = g.split_at(paired * len);
+    let (dw, dw_last) = dw.split_at_mut(paired * f.nb * 9);
+    // SAFETY: AVX-512 F is present (contract), the pieces are `paired` rows and one row.
+    unsafe {
+        match paired / 2 {
+            4 => super::wide::weight_block::<4>(g, f, dw),
+            3 => super::wide::weight_block::<3>(g, f, dw),
+            2 => super::wide::weight_block::<2>(g, f, dw),
+            1 => super::wide::weight_block::<1>(g, f, dw),
+            _ => {}
+        }
+        if rows % 2 == 1 {
+            block::<1>(g_last, f, dw_last);
         }
     }
 }
@@ -97,11 +134,11 @@ fn even_blocks(n: usize, widest: usize) -> impl Iterator<Item = (usize, usize)> 
 }
 
 /// The shifted operand: `[nb, h, w]`.
-struct Frame<'a> {
-    x: &'a [f32],
-    nb: usize,
-    h: usize,
-    w: usize,
+pub(super) struct Frame<'a> {
+    pub(super) x: &'a [f32],
+    pub(super) nb: usize,
+    pub(super) h: usize,
+    pub(super) w: usize,
 }
 
 /// `R` rows of the wide `g` (`[R, (h − 2) · w]`) against every channel of `x`, into
@@ -158,7 +195,7 @@ unsafe fn block<const R: usize>(g: &[f32], f: &Frame<'_>, dw: &mut [f32]) {
 
 /// The sum of a vector's eight lanes, in a fixed order.
 #[target_feature(enable = "avx2,fma")]
-fn lane_sum(v: __m256) -> f32 {
+pub(super) fn lane_sum(v: __m256) -> f32 {
     let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
     let s = _mm_hadd_ps(s, s);
     _mm_cvtss_f32(_mm_hadd_ps(s, s))
@@ -166,17 +203,18 @@ fn lane_sum(v: __m256) -> f32 {
 
 /// The sums `S[o, i, j] = Σ_{c, ki, kj} wt[o, (c, ki, kj)] · x[c, i + ki, j + kj]` for `x`
 /// `[c, h, w]`, `wt` `[co, 9c]` (row-major), into `out` `[co, h − 2, w − 2]` as
-/// `epilogue` says; `wide` is scratch.
+/// `epilogue` says; `wide` is scratch. With [`Lanes::Sixteen`] the positions run sixteen
+/// at a time ([`super::wide`]), the same bits.
 ///
 /// # Panics
 /// If a buffer is shorter than those shapes, the frame is smaller than 3×3, or the CPU
-/// lacks AVX2 or FMA.
+/// lacks AVX2 or FMA (or AVX-512 F, for sixteen lanes).
 pub(super) fn correlate(
     (x, channels, h, w): (&[f32], usize, usize, usize),
     (wt, co): (&[f32], usize),
     out: &mut [f32],
     wide: &mut Vec<f32>,
-    epilogue: Epilogue<'_>,
+    (epilogue, lanes): (Epilogue<'_>, Lanes),
 ) {
     assert!(h >= 3 && w >= 3, "3×3 window over {h}×{w}");
     let (oh, ow) = (h - 2, w - 2);
@@ -186,6 +224,10 @@ pub(super) fn correlate(
     assert!(
         available(),
         "the AVX2 correlation on a CPU without AVX2 and FMA"
+    );
+    assert!(
+        lanes == Lanes::Eight || super::wide::supported(),
+        "sixteen lanes on a CPU without AVX-512 F"
     );
     let len = oh * w;
     // Every position the epilogue reads is written first (see `correlate_block`).
@@ -199,15 +241,16 @@ pub(super) fn correlate(
     for (o0, rows) in even_blocks(co, 6) {
         let wt = &wt[o0 * 9 * channels..(o0 + rows) * 9 * channels];
         let wide = &mut wide[o0 * len..(o0 + rows) * len];
-        // SAFETY: AVX2 and FMA are present (asserted above).
+        // SAFETY: AVX2 and FMA are present, and AVX-512 F for sixteen lanes (asserted
+        // above).
         unsafe {
             match rows {
-                6 => correlate_block::<6, 2>(&frame, wt, wide),
-                5 => correlate_block::<5, 2>(&frame, wt, wide),
-                4 => correlate_block::<4, 2>(&frame, wt, wide),
-                3 => correlate_block::<3, 3>(&frame, wt, wide),
-                2 => correlate_block::<2, 4>(&frame, wt, wide),
-                _ => correlate_block::<1, 4>(&frame, wt, wide),
+                6 => correlate_block::<6, 2>(&frame, wt, wide, lanes),
+                5 => correlate_block::<5, 2>(&frame, wt, wide, lanes),
+                4 => correlate_block::<4, 2>(&frame, wt, wide, lanes),
+                3 => correlate_block::<3, 3>(&frame, wt, wide, lanes),
+                2 => correlate_block::<2, 4>(&frame, wt, wide, lanes),
+                _ => correlate_block::<1, 4>(&frame, wt, wide, lanes),
             }
         }
     }
@@ -241,18 +284,22 @@ fn finish(out: &mut [f32], (wide, oh, w): (&[f32], usize, usize), epilogue: Epil
     }
 }
 
-/// `R` output channels of [`correlate`] into the wide `out` `[R, (h − 2) · w]`.
+/// `R` output channels of [`correlate`] into the wide `out` `[R, (h − 2) · w]`: with
+/// sixteen lanes, `V` vectors of sixteen positions at a time while they fit, then eight
+/// at a time as with eight lanes (each position's sum is the same either way).
 ///
 /// # Safety
-/// AVX2 and FMA must be present. The vector loops read eight floats from
+/// AVX2 and FMA must be present, and AVX-512 F for sixteen lanes. The vector loops read
+/// eight (or sixteen) floats from
 /// `x[c · h · w + ki · w + kj + q]` for `q + 8 + 2 ≤ len = (h − 2) · w` (so below
-/// `(c + 1) · h · w`) and write eight to `out[r · len + q]` for `q + 8 ≤ len`: in bounds
-/// by the caller's size checks.
+/// `(c + 1) · h · w`) and write as many to `out[r · len + q]` for `q + 8 ≤ len`: in
+/// bounds by the caller's size checks.
 #[target_feature(enable = "avx2,fma")]
 unsafe fn correlate_block<const R: usize, const V: usize>(
     f: &Frame<'_>,
     wt: &[f32],
     out: &mut [f32],
+    lanes: Lanes,
 ) {
     let (h, w, c) = (f.h, f.w, f.nb);
     let len = (h - 2) * w;
@@ -260,7 +307,13 @@ unsafe fn correlate_block<const R: usize, const V: usize>(
     assert!(wt.len() >= R * taps && out.len() >= R * len && f.x.len() >= c * h * w);
     let vector_end = len.saturating_sub(2) / 8 * 8;
     let mut q = 0;
-    // SAFETY (both loops): the bounds in the function's contract.
+    // SAFETY (all three loops): the bounds in the function's contract.
+    if lanes == Lanes::Sixteen {
+        while q + 16 * V <= vector_end {
+            unsafe { super::wide::correlate_vectors::<R, V>(f, wt, out, q) };
+            q += 16 * V;
+        }
+    }
     while q + 8 * V <= vector_end {
         unsafe { correlate_vectors::<R, V>(f, wt, out, q) };
         q += 8 * V;

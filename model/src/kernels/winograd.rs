@@ -18,12 +18,13 @@
 //! in order, then the fixed transforms; for the weight gradient the tiles in order), so
 //! the results depend neither on the thread count nor on the register blocking; they
 //! differ from the direct kernel's in the last bits (the transforms round differently;
-//! the tests hold them within 1e-5 of the largest value).
+//! the tests hold them within 1e-5 of the largest value). With AVX-512 F the products run
+//! sixteen channels per vector (`super::wide`), the same bits.
 
 // The module is the intrinsics: each unsafe block says why it is sound.
 #![allow(unsafe_code)]
 
-use super::Epilogue;
+use super::{Epilogue, Lanes};
 use std::arch::x86_64::{
     __m256, _CMP_GE_OQ, _CMP_LT_OQ, _mm256_add_ps, _mm256_blendv_ps, _mm256_broadcast_ss,
     _mm256_cmp_ps, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_mul_ps, _mm256_permute2f128_ps,
@@ -87,20 +88,23 @@ pub(super) fn filters(wt: &[f32], c: usize, co: usize) -> Vec<f32> {
 /// The same sums as [`super::direct::correlate`] (`S[o, i, j] = Σ_{c, ki, kj} wt[o, (c, ki,
 /// kj)] · x[c, i + ki, j + kj]` for `x` `[c, h, w]`, `wt` `[co, 9c]`, into `out` `[co,
 /// h − 2, w − 2]` as `epilogue` says) from the transformed filters `u` ([`filters`] of
-/// `wt`); `scratch` is reused between calls.
+/// `wt`); `scratch` is reused between calls. With [`Lanes::Sixteen`] the products run
+/// sixteen output channels at a time where `co` is a multiple of 16 ([`super::wide`]),
+/// the same bits.
 ///
 /// # Panics
-/// If a buffer is shorter than those shapes, the frame is smaller than 3×3, or
-/// [`applies`] does not hold.
+/// If a buffer is shorter than those shapes, the frame is smaller than 3×3, [`applies`]
+/// does not hold, or sixteen lanes are asked for on a CPU without AVX-512 F.
 pub(super) fn correlate(
     (x, c, h, w): (&[f32], usize, usize, usize),
     (u, co): (&[f32], usize),
     out: &mut [f32],
     scratch: &mut Vec<f32>,
-    epilogue: Epilogue<'_>,
+    (epilogue, lanes): (Epilogue<'_>, Lanes),
 ) {
     assert!(h >= 3 && w >= 3, "3×3 window over {h}×{w}");
     assert!(applies(c, co), "Winograd for {c} → {co} channels");
+    let lanes = checked(lanes);
     let (oh, ow) = (h - 2, w - 2);
     assert!(x.len() >= c * h * w, "x size");
     assert!(u.len() >= 16 * c * co, "transformed filters' size");
@@ -118,7 +122,7 @@ pub(super) fn correlate(
         let block = (tiles, t0, n);
         unsafe {
             transform_inputs((xt, c, wp), block, v);
-            products(v, u, (n, c, co), m);
+            products(v, u, (n, c, co), m, lanes);
             transform_outputs(m, co, block, yt);
         }
     }
@@ -128,19 +132,22 @@ pub(super) fn correlate(
 
 /// `dw[a, b, (ki, kj)] += Σᵢⱼ g[a, i, j] · x[b, i + ki, j + kj]` for `g` `[na, h − 2,
 /// w − 2]`, `x` `[nb, h, w]` and `dw` `[na, nb, 3, 3]` (what
-/// [`super::direct::weight_grad`] computes); `scratch` is reused between calls.
+/// [`super::direct::weight_grad`] computes); `scratch` is reused between calls. With
+/// [`Lanes::Sixteen`] the products run sixteen of `x`'s channels at a time where `nb` is a
+/// multiple of 16, the same bits.
 ///
 /// # Panics
-/// If a buffer is shorter than those shapes, the frame is smaller than 3×3, or
-/// [`applies`] does not hold for `(nb, na)`.
+/// If a buffer is shorter than those shapes, the frame is smaller than 3×3, [`applies`]
+/// does not hold for `(nb, na)`, or sixteen lanes are asked for on a CPU without AVX-512 F.
 pub(super) fn weight_grad(
     (g, na): (&[f32], usize),
     (x, nb, h, w): (&[f32], usize, usize, usize),
     dw: &mut [f32],
-    scratch: &mut Vec<f32>,
+    (scratch, lanes): (&mut Vec<f32>, Lanes),
 ) {
     assert!(h >= 3 && w >= 3, "3×3 window over {h}×{w}");
     assert!(applies(nb, na), "Winograd for {nb} → {na} channels");
+    let lanes = checked(lanes);
     let (oh, ow) = (h - 2, w - 2);
     assert!(g.len() >= na * oh * ow, "g size");
     assert!(x.len() >= nb * h * w, "x size");
@@ -169,10 +176,22 @@ pub(super) fn weight_grad(
         unsafe {
             transform_inputs((xt, nb, wp), block, v);
             transform_gradients((gt, na, 2 * tiles.across), block, gv);
-            gradient_products(gv, v, (n, na, nb), p);
+            gradient_products(gv, v, (n, na, nb), p, lanes);
         }
     }
     add_filter_gradients(p, na, nb, &mut dw[..na * nb * 9]);
+}
+
+/// `lanes`, where the CPU runs them.
+///
+/// # Panics
+/// For sixteen lanes on a CPU without AVX-512 F.
+fn checked(lanes: Lanes) -> Lanes {
+    assert!(
+        lanes == Lanes::Eight || super::wide::supported(),
+        "sixteen lanes on a CPU without AVX-512 F"
+    );
+    lanes
 }
 
 /// `N` disjoint pieces of `scratch` of the given sizes (grown where it is shorter; the
@@ -411,10 +430,16 @@ fn transform_gradients(
 /// up to the row block are computed from whatever `v` holds there and never read).
 ///
 /// # Safety
-/// AVX2 and FMA must be present; `v` `[16, TILE_BLOCK, c]`, `u` `[16, c, co]` and `m`
-/// `[16, TILE_BLOCK, co]` in size, `co` a multiple of 8.
+/// AVX2 and FMA must be present, and AVX-512 F for sixteen lanes; `v` `[16, TILE_BLOCK,
+/// c]`, `u` `[16, c, co]` and `m` `[16, TILE_BLOCK, co]` in size, `co` a multiple of 8.
 #[target_feature(enable = "avx2,fma")]
-unsafe fn products(v: &[f32], u: &[f32], (n, c, co): (usize, usize, usize), m: &mut [f32]) {
+unsafe fn products(
+    v: &[f32],
+    u: &[f32],
+    (n, c, co): (usize, usize, usize),
+    m: &mut [f32],
+    lanes: Lanes,
+) {
     assert!(v.len() >= 16 * TILE_BLOCK * c && u.len() >= 16 * c * co);
     assert!(m.len() >= 16 * TILE_BLOCK * co && co.is_multiple_of(8));
     for xi in 0..16 {
@@ -423,30 +448,35 @@ unsafe fn products(v: &[f32], u: &[f32], (n, c, co): (usize, usize, usize), m: &
         let m = &mut m[xi * TILE_BLOCK * co..];
         // SAFETY: AVX2 and FMA are present and the sizes hold (this function's contract).
         unsafe {
-            if co.is_multiple_of(16) {
-                position_products::<6, 2>(v, u, (n, c, co), m);
+            if lanes == Lanes::Sixteen && co.is_multiple_of(32) {
+                position_products::<12, 2, 16>(v, u, (n, c, co), m);
+            } else if lanes == Lanes::Sixteen && co.is_multiple_of(16) {
+                position_products::<12, 1, 16>(v, u, (n, c, co), m);
+            } else if co.is_multiple_of(16) {
+                position_products::<6, 2, 8>(v, u, (n, c, co), m);
             } else {
-                position_products::<12, 1>(v, u, (n, c, co), m);
+                position_products::<12, 1, 8>(v, u, (n, c, co), m);
             }
         }
     }
 }
 
-/// [`products`] at one transformed position, in blocks of `R` tiles × `8 · V` channels
-/// (`R` dividing `TILE_BLOCK`, `8 · V` dividing `co`).
+/// [`products`] at one transformed position, in blocks of `R` tiles × `L · V` channels
+/// (`R` dividing `TILE_BLOCK`, `L · V` dividing `co`), `L` lanes (8, or 16 in
+/// [`super::wide`]).
 ///
 /// # Safety
-/// AVX2 and FMA must be present; `v` `[TILE_BLOCK, c]`, `u` `[c, co]` and `m`
-/// `[TILE_BLOCK, co]` in size.
+/// AVX2 and FMA must be present, and AVX-512 F for 16 lanes; `v` `[TILE_BLOCK, c]`, `u`
+/// `[c, co]` and `m` `[TILE_BLOCK, co]` in size.
 #[target_feature(enable = "avx2,fma")]
-unsafe fn position_products<const R: usize, const V: usize>(
+unsafe fn position_products<const R: usize, const V: usize, const L: usize>(
     v: &[f32],
     u: &[f32],
     (n, c, co): (usize, usize, usize),
     m: &mut [f32],
 ) {
     for r0 in (0..n).step_by(R) {
-        for o0 in (0..co).step_by(8 * V) {
+        for o0 in (0..co).step_by(L * V) {
             let a = Operand {
                 data: &v[r0 * c..],
                 row: c,
@@ -457,9 +487,16 @@ unsafe fn position_products<const R: usize, const V: usize>(
                 row: 0,
                 step: co,
             };
-            // SAFETY: rows r0..r0 + R ≤ TILE_BLOCK of v and m, columns o0..o0 + 8 · V ≤
+            let m = (&mut m[r0 * co + o0..], co);
+            // SAFETY: rows r0..r0 + R ≤ TILE_BLOCK of v and m, columns o0..o0 + L · V ≤
             // co of u and m, c steps of each (the contract's sizes).
-            unsafe { block::<R, V>(a, b, c, (&mut m[r0 * co + o0..], co), false) };
+            unsafe {
+                if L == 16 {
+                    super::wide::block::<R, V>(a, b, c, m, false);
+                } else {
+                    block::<R, V>(a, b, c, m, false);
+                }
+            }
         }
     }
 }
@@ -467,14 +504,16 @@ unsafe fn position_products<const R: usize, const V: usize>(
 /// `P[ξ, a, b] += Σ_{r < n} Gv[ξ, r, a] · V[ξ, r, b]`: the block's tiles in order.
 ///
 /// # Safety
-/// AVX2 and FMA must be present; `gv` `[16, TILE_BLOCK, na]`, `v` `[16, TILE_BLOCK, nb]`
-/// and `p` `[16, na, nb]` in size, `na` and `nb` multiples of 8, `n ≤ TILE_BLOCK`.
+/// AVX2 and FMA must be present, and AVX-512 F for sixteen lanes; `gv` `[16, TILE_BLOCK,
+/// na]`, `v` `[16, TILE_BLOCK, nb]` and `p` `[16, na, nb]` in size, `na` and `nb`
+/// multiples of 8, `n ≤ TILE_BLOCK`.
 #[target_feature(enable = "avx2,fma")]
 unsafe fn gradient_products(
     gv: &[f32],
     v: &[f32],
     (n, na, nb): (usize, usize, usize),
     p: &mut [f32],
+    lanes: Lanes,
 ) {
     assert!(gv.len() >= 16 * TILE_BLOCK * na && v.len() >= 16 * TILE_BLOCK * nb);
     assert!(p.len() >= 16 * na * nb && na.is_multiple_of(8) && nb.is_multiple_of(8));
@@ -485,53 +524,65 @@ unsafe fn gradient_products(
         let p = &mut p[xi * na * nb..];
         // SAFETY: AVX2 and FMA are present and the sizes hold (this function's contract).
         unsafe {
-            if nb.is_multiple_of(16) {
-                position_gradient_products::<2>(gv, v, (n, na, nb), p);
+            if lanes == Lanes::Sixteen && nb.is_multiple_of(32) {
+                position_gradient_products::<8, 2, 16>(gv, v, (n, na, nb), p);
+            } else if lanes == Lanes::Sixteen && nb.is_multiple_of(16) {
+                position_gradient_products::<8, 1, 16>(gv, v, (n, na, nb), p);
+            } else if nb.is_multiple_of(16) {
+                position_gradient_products::<4, 2, 8>(gv, v, (n, na, nb), p);
             } else {
-                position_gradient_products::<1>(gv, v, (n, na, nb), p);
+                position_gradient_products::<4, 1, 8>(gv, v, (n, na, nb), p);
             }
         }
     }
 }
 
-/// [`gradient_products`] at one transformed position, in blocks of 4 rows × `8 · V`
-/// columns (`8 · V` dividing `nb`).
+/// [`gradient_products`] at one transformed position, in blocks of `R` rows × `L · V`
+/// columns (`R` dividing `na`, `L · V` dividing `nb`), `L` lanes (8, or 16 in
+/// [`super::wide`]).
 ///
 /// # Safety
-/// AVX2 and FMA must be present; `gv` `[TILE_BLOCK, na]`, `v` `[TILE_BLOCK, nb]` and `p`
-/// `[na, nb]` in size, `na` a multiple of 4, `n ≤ TILE_BLOCK`.
+/// AVX2 and FMA must be present, and AVX-512 F for 16 lanes; `gv` `[TILE_BLOCK, na]`, `v`
+/// `[TILE_BLOCK, nb]` and `p` `[na, nb]` in size, `n ≤ TILE_BLOCK`.
 #[target_feature(enable = "avx2,fma")]
-unsafe fn position_gradient_products<const V: usize>(
+unsafe fn position_gradient_products<const R: usize, const V: usize, const L: usize>(
     gv: &[f32],
     v: &[f32],
     (n, na, nb): (usize, usize, usize),
     p: &mut [f32],
 ) {
-    for a0 in (0..na).step_by(4) {
+    for a0 in (0..na).step_by(R) {
         let a = Operand {
             data: &gv[a0..],
             row: 1,
             step: na,
         };
-        for b0 in (0..nb).step_by(8 * V) {
+        for b0 in (0..nb).step_by(L * V) {
             let b = Operand {
                 data: &v[b0..],
                 row: 0,
                 step: nb,
             };
-            // SAFETY: rows a0..a0 + 4 ≤ na, columns b0..b0 + 8 · V ≤ nb, n steps (the
+            let p = (&mut p[a0 * nb + b0..], nb);
+            // SAFETY: rows a0..a0 + R ≤ na, columns b0..b0 + L · V ≤ nb, n steps (the
             // contract's sizes).
-            unsafe { block::<4, V>(a, b, n, (&mut p[a0 * nb + b0..], nb), true) };
+            unsafe {
+                if L == 16 {
+                    super::wide::block::<R, V>(a, b, n, p, true);
+                } else {
+                    block::<R, V>(a, b, n, p, true);
+                }
+            }
         }
     }
 }
 
 /// One side of a product: element `(r, k)` at `data[r · row + k · step]`.
 #[derive(Clone, Copy)]
-struct Operand<'a> {
-    data: &'a [f32],
-    row: usize,
-    step: usize,
+pub(super) struct Operand<'a> {
+    pub(super) data: &'a [f32],
+    pub(super) row: usize,
+    pub(super) step: usize,
 }
 
 /// `C[r, 8v..8v + 8] (+)= Σ_{k < steps} A(r, k) · B(k, 8v..8v + 8)` for `R` rows and `V`

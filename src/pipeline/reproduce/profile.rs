@@ -15,8 +15,8 @@ pub enum Profile {
     /// For a 2-core CPU machine: 32×32 images, 50 epochs (the validation loss every 5th),
     /// the checkpoint of epochs 35, 40, 45 or 50 chosen by 8 closed-loop trials, 36 trials
     /// per task × model, each trial's first [`BLEND_IN`] commands blended in from the
-    /// measured pose (16–20 minutes for the three tasks on a 2-core AMD EPYC, by sitting;
-    /// docs/performance.md). Three settings differ from
+    /// measured pose (12–16 minutes for the three tasks on a 2-core AMD EPYC with AVX-512,
+    /// 16–20 on one without, by sitting; docs/performance.md). Three settings differ from
     /// Table I / eipl because they matter in so short a training (measured for (iii), drawer, 36 trials, training seeds 0 and 1):
     /// a soft-argmax temperature of 1e-2 instead of 1e-4 (at 60 epochs: 16 and 10
     /// successes against 11 and 0), the learning rate decayed on a cosine instead of
