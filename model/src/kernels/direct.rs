@@ -59,10 +59,7 @@ pub(super) fn weight_grad(
         available(),
         "the AVX2 weight gradient on a CPU without AVX2 and FMA"
     );
-    assert!(
-        lanes == Lanes::Eight || super::wide::supported(),
-        "sixteen lanes on a CPU without AVX-512 F"
-    );
+    super::wide::assert_runs(lanes);
     let len = oh * w;
     let wide = grown(wide, na * len);
     for (dst, src) in wide.chunks_mut(w).zip(g[..na * oh * ow].chunks(ow)) {
@@ -225,10 +222,7 @@ pub(super) fn correlate(
         available(),
         "the AVX2 correlation on a CPU without AVX2 and FMA"
     );
-    assert!(
-        lanes == Lanes::Eight || super::wide::supported(),
-        "sixteen lanes on a CPU without AVX-512 F"
-    );
+    super::wide::assert_runs(lanes);
     let len = oh * w;
     // Every position the epilogue reads is written first (see `correlate_block`).
     let wide = grown(wide, co * len);

@@ -27,6 +27,17 @@ pub(super) fn supported() -> bool {
     super::direct::available() && is_x86_feature_detected!("avx512f")
 }
 
+/// Checks that this CPU runs `lanes`.
+///
+/// # Panics
+/// For sixteen lanes on a CPU without AVX-512 F.
+pub(super) fn assert_runs(lanes: super::Lanes) {
+    assert!(
+        lanes == super::Lanes::Eight || supported(),
+        "sixteen lanes on a CPU without AVX-512 F"
+    );
+}
+
 /// Whether the kernels take the sixteen-lane loops: [`supported`], and `DPL_AVX512` not
 /// set to `0` (to time the eight-lane loops on the same machine; the results are the
 /// same bits either way). The variable is read once per process.

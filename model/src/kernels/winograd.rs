@@ -104,7 +104,7 @@ pub(super) fn correlate(
 ) {
     assert!(h >= 3 && w >= 3, "3×3 window over {h}×{w}");
     assert!(applies(c, co), "Winograd for {c} → {co} channels");
-    let lanes = checked(lanes);
+    super::wide::assert_runs(lanes);
     let (oh, ow) = (h - 2, w - 2);
     assert!(x.len() >= c * h * w, "x size");
     assert!(u.len() >= 16 * c * co, "transformed filters' size");
@@ -147,7 +147,7 @@ pub(super) fn weight_grad(
 ) {
     assert!(h >= 3 && w >= 3, "3×3 window over {h}×{w}");
     assert!(applies(nb, na), "Winograd for {nb} → {na} channels");
-    let lanes = checked(lanes);
+    super::wide::assert_runs(lanes);
     let (oh, ow) = (h - 2, w - 2);
     assert!(g.len() >= na * oh * ow, "g size");
     assert!(x.len() >= nb * h * w, "x size");
@@ -180,18 +180,6 @@ pub(super) fn weight_grad(
         }
     }
     add_filter_gradients(p, na, nb, &mut dw[..na * nb * 9]);
-}
-
-/// `lanes`, where the CPU runs them.
-///
-/// # Panics
-/// For sixteen lanes on a CPU without AVX-512 F.
-fn checked(lanes: Lanes) -> Lanes {
-    assert!(
-        lanes == Lanes::Eight || super::wide::supported(),
-        "sixteen lanes on a CPU without AVX-512 F"
-    );
-    lanes
 }
 
 /// `N` disjoint pieces of `scratch` of the given sizes (grown where it is shorter; the
@@ -490,13 +478,7 @@ unsafe fn position_products<const R: usize, const V: usize, const L: usize>(
             let m = (&mut m[r0 * co + o0..], co);
             // SAFETY: rows r0..r0 + R ≤ TILE_BLOCK of v and m, columns o0..o0 + L · V ≤
             // co of u and m, c steps of each (the contract's sizes).
-            unsafe {
-                if L == 16 {
-                    super::wide::block::<R, V>(a, b, c, m, false);
-                } else {
-                    block::<R, V>(a, b, c, m, false);
-                }
-            }
+            unsafe { block_of::<R, V, L>(a, b, c, m, false) };
         }
     }
 }
@@ -566,13 +548,29 @@ unsafe fn position_gradient_products<const R: usize, const V: usize, const L: us
             let p = (&mut p[a0 * nb + b0..], nb);
             // SAFETY: rows a0..a0 + R ≤ na, columns b0..b0 + L · V ≤ nb, n steps (the
             // contract's sizes).
-            unsafe {
-                if L == 16 {
-                    super::wide::block::<R, V>(a, b, n, p, true);
-                } else {
-                    block::<R, V>(a, b, n, p, true);
-                }
-            }
+            unsafe { block_of::<R, V, L>(a, b, n, p, true) };
+        }
+    }
+}
+
+/// [`block`] with `L` lanes: eight, or sixteen ([`super::wide::block`]).
+///
+/// # Safety
+/// As [`block`] for `L · V` columns; AVX-512 F must be present for 16 lanes.
+#[target_feature(enable = "avx2,fma")]
+unsafe fn block_of<const R: usize, const V: usize, const L: usize>(
+    a: Operand<'_>,
+    b: Operand<'_>,
+    steps: usize,
+    c: (&mut [f32], usize),
+    accumulate: bool,
+) {
+    // SAFETY: the contract.
+    unsafe {
+        if L == 16 {
+            super::wide::block::<R, V>(a, b, steps, c, accumulate);
+        } else {
+            block::<R, V>(a, b, steps, c, accumulate);
         }
     }
 }
